@@ -1,0 +1,42 @@
+# Two entry points do all the set-up on a fresh machine:
+#   make demo   -- scripted MugOnPlate-v0 rollout: prints a summary, writes an mp4
+#   make test   -- lint, type-check, the fast suite, then the slow suite
+PYTHON := $(shell scripts/find_python.sh)
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+export MUJOCO_GL ?= egl
+export PYOPENGL_PLATFORM ?= egl
+
+.PHONY: setup demo test test-fast test-slow lint bench clean
+
+$(STAMP): pyproject.toml constraints.txt scripts/install_system_deps.sh
+	scripts/install_system_deps.sh
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -c constraints.txt -e '.[dev]'
+	touch $(STAMP)
+
+setup: $(STAMP)
+
+demo: $(STAMP)
+	$(VENV)/bin/demobridge demo --out runs/demo
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
+	$(VENV)/bin/mypy
+
+test-fast: $(STAMP)
+	$(PY) -m pytest -q -n 2
+
+test-slow: $(STAMP)
+	$(PY) -m pytest -q -m slow
+
+test: lint test-fast test-slow
+
+bench: $(STAMP)
+	$(VENV)/bin/demobridge bench env
+
+clean:
+	rm -rf $(VENV) build dist *.egg-info runs

@@ -1,0 +1,1 @@
+"""The Franka Panda: its constants, MJCF, collision-sphere table and kinematics."""

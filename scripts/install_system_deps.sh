@@ -1,0 +1,19 @@
+#!/usr/bin/env bash
+# Install the Debian packages headless MuJoCo rendering needs (EGL + OSMesa via Mesa).
+# Skips apt entirely when everything is already present.
+set -eu
+pkgs="libegl1 libgl1 libgl1-mesa-dri libglx-mesa0 libosmesa6"
+missing=""
+for p in $pkgs; do
+  dpkg -s "$p" >/dev/null 2>&1 || missing="$missing $p"
+done
+[ -z "$missing" ] && exit 0
+if ! command -v apt-get >/dev/null 2>&1; then
+  echo "warning: missing system packages:$missing (no apt-get here; install them by hand)" >&2
+  exit 0
+fi
+sudo=""
+[ "$(id -u)" -ne 0 ] && sudo="sudo"
+echo "installing system packages:$missing"
+$sudo apt-get update -qq
+DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq --no-install-recommends $missing
