@@ -1,4 +1,4 @@
-"""The project's exception hierarchy. Every error DemoBridge raises on purpose is a DemoBridgeError."""
+"""The exception hierarchy: every error DemoBridge raises on purpose is a DemoBridgeError."""
 
 from __future__ import annotations
 

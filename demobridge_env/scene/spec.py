@@ -91,6 +91,12 @@ class CameraSpec:
     kind: CameraKind = "mono"
     baseline_m: float | None = None
 
+    def mujoco_names(self) -> tuple[str, ...]:
+        """The camera names in the compiled model: ``(name,)``, or the stereo pair's two."""
+        if self.kind == "stereo":
+            return (f"{self.name}_left", f"{self.name}_right")
+        return (self.name,)
+
 
 @dataclass(frozen=True)
 class SceneSpec:

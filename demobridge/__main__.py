@@ -1,0 +1,5 @@
+import sys
+
+from demobridge.cli import main
+
+sys.exit(main())

@@ -1,0 +1,343 @@
+"""``DemoBridgeEnv``: one Gymnasium env class for every scene and task.
+
+Observations follow LeRobot's gym convention: a Dict with ``agent_pos`` (7 joint angles and the
+gripper opening in metres), ``environment_state`` (position and wxyz quaternion of every object,
+in scene order) and, for ``obs_type="pixels_agent_pos"``, ``pixels`` (camera name -> HxWx3
+uint8). The action is an absolute joint-position target for the 7 arm joints plus a gripper
+command in [0, 1] (0 = open, 80 mm; 1 = closed), applied for one 20 Hz policy step of 25
+physics steps.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+from gymnasium import spaces
+from numpy.typing import NDArray
+
+from demobridge_env.errors import DemoBridgeError, InvalidActionError, InvalidStateError
+from demobridge_env.pose import Pose
+from demobridge_env.rendering import LazyRenderer
+from demobridge_env.robot import panda_constants as pc
+from demobridge_env.scene.compiler import compile_scene
+from demobridge_env.scene_view import SceneView
+from demobridge_env.task import Task
+
+ObsType = Literal["state", "pixels_agent_pos"]
+OBS_TYPES: tuple[str, ...] = ("state", "pixels_agent_pos")
+STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
+ACTION_DIM = pc.NUM_JOINTS + 1
+SETTLE_S = 0.25  # physics time run at reset so objects come to rest before the first observation
+
+
+@dataclass(frozen=True)
+class EnvState:
+    """A full snapshot: MuJoCo's integration state plus the env's own episode counters."""
+
+    physics: NDArray[np.float64]
+    success_held_s: float
+    elapsed_steps: int
+
+
+class DemoBridgeEnv(gym.Env[dict[str, Any], NDArray[np.float32]]):
+    metadata = {"render_modes": ["rgb_array", "depth_array"], "render_fps": 20}
+
+    def __init__(
+        self,
+        task: Task,
+        *,
+        obs_type: ObsType = "state",
+        cameras: Sequence[str] | None = None,
+        image_size: tuple[int, int] | None = None,
+        render_mode: str | None = None,
+        render_camera: str | None = None,
+        control_hz: int = 20,
+        terminate_on_success: bool = True,
+    ) -> None:
+        self._init_kwargs = dict(
+            task=task,
+            obs_type=obs_type,
+            cameras=cameras,
+            image_size=image_size,
+            render_mode=render_mode,
+            render_camera=render_camera,
+            control_hz=control_hz,
+            terminate_on_success=terminate_on_success,
+        )
+        if obs_type not in OBS_TYPES:
+            raise DemoBridgeError(f"obs_type must be one of {OBS_TYPES}, got {obs_type!r}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise DemoBridgeError(
+                f"render_mode must be one of {self.metadata['render_modes']} or None, "
+                f"got {render_mode!r}"
+            )
+        self.task_spec = task
+        self.task = task.info.name
+        self.task_description = task.info.description
+        self.render_mode = render_mode
+        self.obs_type = obs_type
+        self.terminate_on_success = terminate_on_success
+
+        self.compiled = compile_scene(task.scene())
+        self.model = self.compiled.model
+        self.data = mujoco.MjData(self.model)
+        self.view = SceneView(self.compiled, self.data)
+
+        physics_dt = self.model.opt.timestep
+        self.n_substeps = round(1.0 / (control_hz * physics_dt))
+        if self.n_substeps < 1 or abs(self.n_substeps * physics_dt * control_hz - 1.0) > 1e-6:
+            raise DemoBridgeError(
+                f"control_hz={control_hz} must divide the physics rate {1 / physics_dt:.0f} Hz"
+            )
+        self.control_dt = self.n_substeps * physics_dt
+        self.metadata = {**self.metadata, "render_fps": control_hz}
+
+        self._arm_qpos = np.array([self.model.joint(n).qposadr[0] for n in pc.JOINT_NAMES])
+        self._arm_qvel = np.array([self.model.joint(n).dofadr[0] for n in pc.JOINT_NAMES])
+        self._finger_qpos = np.array(
+            [self.model.joint(n).qposadr[0] for n in pc.FINGER_JOINT_NAMES]
+        )
+        self._arm_act = np.array([self.model.actuator(n).id for n in pc.ACTUATOR_NAMES[:-1]])
+        self._grip_act = self.model.actuator(pc.ACTUATOR_NAMES[-1]).id
+        self.object_names = tuple(o.name for o in self.compiled.spec.objects)
+        self._object_bodies = np.array(
+            [self.compiled.object_body_ids[n] for n in self.object_names], dtype=int
+        )
+
+        self.camera_names = self._choose_cameras(cameras)
+        self._renderer = LazyRenderer(self.model)
+        self._image_sizes = {
+            name: self._camera_size(name, image_size) for name in self.camera_names
+        }
+        self.render_camera = render_camera or (
+            self.compiled.camera_names[0] if self.compiled.camera_names else None
+        )
+        if self.render_camera is not None and self.render_camera not in self.compiled.camera_names:
+            raise DemoBridgeError(
+                f"render_camera {self.render_camera!r} is not in the scene; "
+                f"cameras: {', '.join(self.compiled.camera_names)}"
+            )
+
+        self.action_space = spaces.Box(
+            low=np.append(pc.Q_MIN, 0.0).astype(np.float32),
+            high=np.append(pc.Q_MAX, 1.0).astype(np.float32),
+            dtype=np.float32,
+        )
+        self._action_low = np.append(pc.Q_MIN, 0.0)
+        self._action_high = np.append(pc.Q_MAX, 1.0)
+        self.observation_space = self._make_observation_space()
+        self._success_held_s = 0.0
+        self._elapsed_steps = 0
+        self._has_reset = False
+
+    # ------------------------------------------------------------------ set-up helpers
+    def _choose_cameras(self, cameras: Sequence[str] | None) -> tuple[str, ...]:
+        if self.obs_type == "state":
+            return ()
+        available = self.compiled.camera_names
+        chosen = tuple(cameras) if cameras is not None else available
+        unknown = [c for c in chosen if c not in available]
+        if unknown or not chosen:
+            raise DemoBridgeError(
+                f"unknown camera(s) {unknown or '(none chosen)'}; "
+                f"cameras in scene {self.compiled.spec.name!r}: {', '.join(available) or '(none)'}"
+            )
+        return chosen
+
+    def _camera_size(self, name: str, override: tuple[int, int] | None) -> tuple[int, int]:
+        """(height, width) of a camera's images."""
+        if override is not None:
+            width, height = override
+            return int(height), int(width)
+        width, height = (int(v) for v in self.model.cam_resolution[self.model.camera(name).id])
+        return height, width
+
+    def _make_observation_space(self) -> spaces.Dict:
+        inf = np.inf
+        low = np.append(pc.Q_MIN, 0.0).astype(np.float32)
+        high = np.append(pc.Q_MAX, pc.GRIPPER_MAX_OPENING_M).astype(np.float32)
+        entries: dict[str, spaces.Space[Any]] = {
+            # Joint readings can overshoot the limits slightly in contact; keep the bounds loose.
+            "agent_pos": spaces.Box(low - 0.1, high + 0.1, dtype=np.float32),
+            "environment_state": spaces.Box(
+                -inf, inf, shape=(7 * len(self.object_names),), dtype=np.float32
+            ),
+        }
+        if self.camera_names:
+            entries["pixels"] = spaces.Dict(
+                {
+                    name: spaces.Box(0, 255, shape=(*self._image_sizes[name], 3), dtype=np.uint8)
+                    for name in self.camera_names
+                }
+            )
+        return spaces.Dict(entries)
+
+    # ------------------------------------------------------------------ gym API
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, Any], dict[str, Any]]:
+        super().reset(seed=seed)
+        options = dict(options or {})
+        unknown = set(options) - {"q", "object_poses"}
+        if unknown:
+            raise DemoBridgeError(
+                f"unknown reset option(s) {sorted(unknown)}; valid: 'q', 'object_poses'"
+            )
+        model, data = self.model, self.data
+        mujoco.mj_resetData(model, data)
+        q_init = self.compiled.spec.robot.q_init
+        q = np.asarray(options.get("q", q_init if q_init is not None else pc.Q_HOME), float)
+        if q.shape != (pc.NUM_JOINTS,) or not np.all(np.isfinite(q)):
+            raise DemoBridgeError(f"reset option 'q' must be 7 finite angles, got {q!r}")
+        data.qpos[self._arm_qpos] = q
+        data.qpos[self._finger_qpos] = pc.FINGER_MAX_M
+        data.ctrl[self._arm_act] = q
+        data.ctrl[self._grip_act] = pc.FINGER_MAX_M
+
+        poses = self.task_spec.sample_initial_poses(self.np_random)
+        poses.update(options.get("object_poses", {}))
+        for name, pose in poses.items():
+            self._set_object_pose(name, pose if isinstance(pose, Pose) else Pose.from_array(pose))
+        mujoco.mj_forward(model, data)
+        mujoco.mj_step(model, data, nstep=round(SETTLE_S / model.opt.timestep))
+        data.time = 0.0
+        mujoco.mj_forward(model, data)
+
+        self._success_held_s = 0.0
+        self._elapsed_steps = 0
+        self._has_reset = True
+        success = self._update_success()
+        return self._observation(), self._info(success)
+
+    def step(
+        self, action: NDArray[np.float32]
+    ) -> tuple[dict[str, Any], float, bool, bool, dict[str, Any]]:
+        if not self._has_reset:
+            raise DemoBridgeError("call reset() before step()")
+        act = self._check_action(action)
+        self.data.ctrl[self._arm_act] = act[:7]
+        self.data.ctrl[self._grip_act] = pc.FINGER_MAX_M * (1.0 - act[7])
+        mujoco.mj_step(self.model, self.data, nstep=self.n_substeps)
+        if not np.all(np.isfinite(self.data.qpos)):
+            raise DemoBridgeError(
+                f"physics diverged at t={self.data.time:.3f} s (non-finite qpos); "
+                "the last action may have driven the arm into an impossible contact"
+            )
+        self._elapsed_steps += 1
+        success = self._update_success()
+        terminated = bool(success and self.terminate_on_success)
+        return self._observation(), float(success), terminated, False, self._info(success)
+
+    def render(self) -> NDArray[Any] | None:
+        if self.render_mode is None:
+            return None
+        if self.render_camera is None:
+            raise DemoBridgeError(f"scene {self.compiled.spec.name!r} has no camera to render")
+        size = self._camera_size(self.render_camera, None)
+        depth = self.render_mode == "depth_array"
+        return self._renderer.render(self.data, self.render_camera, size, depth=depth)
+
+    def close(self) -> None:
+        self._renderer.close()
+
+    def robot_q(self) -> NDArray[np.float64]:
+        """The arm's 7 joint angles (rad), full precision."""
+        return self.data.qpos[self._arm_qpos].copy()
+
+    # ------------------------------------------------------------------ state save / restore
+    def get_state(self) -> EnvState:
+        """Snapshot the full physics state (for backtracking with :meth:`set_state`)."""
+        size = mujoco.mj_stateSize(self.model, STATE_SPEC)
+        physics = np.empty(size)
+        mujoco.mj_getState(self.model, self.data, physics, STATE_SPEC)
+        return EnvState(physics, self._success_held_s, self._elapsed_steps)
+
+    def set_state(self, state: EnvState) -> None:
+        expected = mujoco.mj_stateSize(self.model, STATE_SPEC)
+        physics = np.asarray(state.physics, dtype=np.float64)
+        if physics.shape != (expected,):
+            raise InvalidStateError(
+                f"physics state must have shape ({expected},) for this model, got {physics.shape}"
+            )
+        mujoco.mj_setState(self.model, self.data, physics, STATE_SPEC)
+        mujoco.mj_forward(self.model, self.data)
+        self._success_held_s = state.success_held_s
+        self._elapsed_steps = state.elapsed_steps
+        self._has_reset = True
+
+    # ------------------------------------------------------------------ internals
+    def _set_object_pose(self, name: str, pose: Pose) -> None:
+        adr = self.compiled.object_qpos_adr.get(name)
+        if adr is None:
+            graspable = ", ".join(self.compiled.object_qpos_adr) or "(none)"
+            raise DemoBridgeError(
+                f"cannot place {name!r}: it is not a graspable object; graspable: {graspable}"
+            )
+        self.data.qpos[adr : adr + 7] = pose.as_array()
+        vadr = self.compiled.object_qvel_adr[name]
+        self.data.qvel[vadr : vadr + 6] = 0.0
+
+    def _check_action(self, action: Any) -> NDArray[np.float64]:
+        try:
+            act = np.asarray(action, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise InvalidActionError(f"action must be numeric, got {action!r}") from exc
+        if act.shape != (ACTION_DIM,):
+            raise InvalidActionError(
+                f"action must have shape ({ACTION_DIM},) (7 joint targets in rad + gripper "
+                f"command in [0, 1]), got shape {act.shape}"
+            )
+        if not np.all(np.isfinite(act)):
+            bad = np.flatnonzero(~np.isfinite(act)).tolist()
+            raise InvalidActionError(f"action has non-finite values at indices {bad}: {act}")
+        return np.clip(act, self._action_low, self._action_high)
+
+    def _update_success(self) -> bool:
+        """Evaluate the task's condition and how long it has held without a break."""
+        holds = self.task_spec.success_condition(self.view)
+        if not holds:
+            self._success_held_s = 0.0
+        elif self._elapsed_steps > 0:
+            self._success_held_s += self.control_dt
+        return holds and self._success_held_s >= self.task_spec.info.success_hold_s - 1e-9
+
+    def _observation(self) -> dict[str, Any]:
+        data = self.data
+        agent_pos = np.append(data.qpos[self._arm_qpos], data.qpos[self._finger_qpos].sum())
+        env_state = np.concatenate(
+            [data.xpos[self._object_bodies], data.xquat[self._object_bodies]], axis=1
+        ).reshape(-1)
+        obs: dict[str, Any] = {
+            "agent_pos": agent_pos.astype(np.float32),
+            "environment_state": env_state.astype(np.float32),
+        }
+        if self.camera_names:
+            obs["pixels"] = {
+                name: self._renderer.render(data, name, self._image_sizes[name])
+                for name in self.camera_names
+            }
+        return obs
+
+    def _info(self, success: bool) -> dict[str, Any]:
+        return {"is_success": bool(success), "success_held_s": self._success_held_s}
+
+    # ------------------------------------------------------------------ pickling
+    def __getstate__(self) -> dict[str, Any]:
+        return {
+            "kwargs": self._init_kwargs,
+            "state": self.get_state() if self._has_reset else None,
+            "rng": self._np_random.bit_generator.state if self._np_random is not None else None,
+        }
+
+    def __setstate__(self, saved: dict[str, Any]) -> None:
+        self.__init__(**saved["kwargs"])  # type: ignore[misc]
+        if saved["rng"] is not None:
+            self._np_random = np.random.default_rng()
+            self._np_random.bit_generator.state = saved["rng"]
+        if saved["state"] is not None:
+            self.set_state(saved["state"])

@@ -1,0 +1,63 @@
+"""The task interface: a scene, a seeded randomisation of initial poses, and a success predicate.
+
+Concrete tasks live in the ``tasks`` package. The env only sees this interface, so
+``demobridge_env`` never imports ``tasks``.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+import numpy as np
+
+from demobridge_env.pose import Pose
+from demobridge_env.scene.spec import SceneSpec
+from demobridge_env.scene_view import SceneView
+
+
+@dataclass(frozen=True)
+class TaskInfo:
+    """Static facts about a task that the env and its registration need."""
+
+    name: str  # snake_case, e.g. "mug_on_plate"
+    description: str  # natural-language instruction, used as the LeRobot task string
+    success_hold_s: float = 0.0  # the success condition must hold this long, continuously
+
+
+class Task(ABC):
+    """A manipulation task over one scene."""
+
+    info: TaskInfo
+
+    @abstractmethod
+    def scene(self) -> SceneSpec:
+        """The nominal scene. Object poses in it are the mean of the randomisation."""
+
+    @abstractmethod
+    def sample_initial_poses(self, rng: np.random.Generator) -> dict[str, Pose]:
+        """World poses for the graspable objects at reset, drawn from ``rng``."""
+
+    @abstractmethod
+    def success_condition(self, view: SceneView) -> bool:
+        """Whether the goal condition holds in this instant (the env times ``success_hold_s``)."""
+
+
+class SceneOnlyTask(Task):
+    """A task for an arbitrary scene spec: objects start where the spec puts them, no goal."""
+
+    def __init__(self, spec: SceneSpec) -> None:
+        self._spec = spec
+        self.info = TaskInfo(
+            name=spec.name,
+            description=f"Manipulate the objects in scene '{spec.name}'.",
+        )
+
+    def scene(self) -> SceneSpec:
+        return self._spec
+
+    def sample_initial_poses(self, rng: np.random.Generator) -> dict[str, Pose]:
+        return {o.name: o.T_world_object for o in self._spec.objects if o.graspable}
+
+    def success_condition(self, view: SceneView) -> bool:
+        return False

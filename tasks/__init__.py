@@ -1,0 +1,1 @@
+"""The DemoBridge tasks: one module per task with its scene, randomisation and success predicate."""
