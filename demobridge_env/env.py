@@ -131,7 +131,7 @@ class DemoBridgeEnv(gym.Env[dict[str, Any], NDArray[np.float32]]):
         self._action_low = np.append(pc.Q_MIN, 0.0)
         self._action_high = np.append(pc.Q_MAX, 1.0)
         self.observation_space = self._make_observation_space()
-        self._success_held_s = 0.0
+        self._success_held_s = -1.0
         self._elapsed_steps = 0
         self._has_reset = False
 
@@ -208,7 +208,7 @@ class DemoBridgeEnv(gym.Env[dict[str, Any], NDArray[np.float32]]):
         data.time = 0.0
         mujoco.mj_forward(model, data)
 
-        self._success_held_s = 0.0
+        self._success_held_s = -1.0  # < 0: the success condition does not hold
         self._elapsed_steps = 0
         self._has_reset = True
         success = self._update_success()
@@ -298,13 +298,19 @@ class DemoBridgeEnv(gym.Env[dict[str, Any], NDArray[np.float32]]):
         return np.clip(act, self._action_low, self._action_high)
 
     def _update_success(self) -> bool:
-        """Evaluate the task's condition and how long it has held without a break."""
+        """Evaluate the task's condition and how long it has held without a break.
+
+        The hold time counts from the first step the condition is observed, so a 1 s hold at
+        20 Hz needs 21 consecutive observations.
+        """
         holds = self.task_spec.success_condition(self.view)
         if not holds:
-            self._success_held_s = 0.0
-        elif self._elapsed_steps > 0:
-            self._success_held_s += self.control_dt
-        return holds and self._success_held_s >= self.task_spec.info.success_hold_s - 1e-9
+            self._success_held_s = -1.0
+            return False
+        self._success_held_s = (
+            0.0 if self._success_held_s < 0 else self._success_held_s + self.control_dt
+        )
+        return self._success_held_s >= self.task_spec.info.success_hold_s - 1e-9
 
     def _observation(self) -> dict[str, Any]:
         data = self.data
@@ -324,7 +330,7 @@ class DemoBridgeEnv(gym.Env[dict[str, Any], NDArray[np.float32]]):
         return obs
 
     def _info(self, success: bool) -> dict[str, Any]:
-        return {"is_success": bool(success), "success_held_s": self._success_held_s}
+        return {"is_success": bool(success), "success_held_s": max(self._success_held_s, 0.0)}
 
     # ------------------------------------------------------------------ pickling
     def __getstate__(self) -> dict[str, Any]:
