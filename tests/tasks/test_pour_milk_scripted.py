@@ -34,11 +34,13 @@ def pour(tilt_deg: float, hold_s: float) -> tuple[list[bool], list[bool], DemoBr
             successes.append(env.step(action)[-1]["is_success"])
             conditions.append(env.task_spec.success_condition(view))
 
-    run([
-        Waypoint(Pose(T_grasp.position + [0, 0, 0.1], T_grasp.quat_wxyz), 0.0, 1.5),
-        Waypoint(T_grasp, 0.0, 1.0),
-        Waypoint(None, 1.0, 0.6),
-    ])
+    run(
+        [
+            Waypoint(Pose(T_grasp.position + [0, 0, 0.1], T_grasp.quat_wxyz), 0.0, 1.5),
+            Waypoint(T_grasp, 0.0, 1.0),
+            Waypoint(None, 1.0, 0.6),
+        ]
+    )
     T_tcp_carton = view.tcp_pose().inverse() @ view.object_pose("carton")
     # Tilt the carton about the gripper's x axis, its spout ending over the mug's mouth.
     tilt_axis = view.tcp_pose().rotation_matrix()[:, 0]
@@ -53,12 +55,14 @@ def pour(tilt_deg: float, hold_s: float) -> tuple[list[bool], list[bool], DemoBr
     T_pour = carton_goal @ T_tcp_carton.inverse()
     T_lifted = Pose(view.tcp_pose().position + [0, 0, 0.2], view.tcp_pose().quat_wxyz)
     T_over = Pose(T_pour.position + [0, 0, 0.05], view.tcp_pose().quat_wxyz)
-    run([
-        Waypoint(T_lifted, 1.0, 1.2),
-        Waypoint(T_over, 1.0, 1.5),
-        Waypoint(T_pour, 1.0, 2.0),
-        Waypoint(None, 1.0, hold_s),
-    ])
+    run(
+        [
+            Waypoint(T_lifted, 1.0, 1.2),
+            Waypoint(T_over, 1.0, 1.5),
+            Waypoint(T_pour, 1.0, 2.0),
+            Waypoint(None, 1.0, hold_s),
+        ]
+    )
     return successes, conditions, env
 
 

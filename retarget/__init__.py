@@ -1,0 +1,1 @@
+"""The retargeting solver: collision model, seat IK, global routing, trajectory optimisation."""

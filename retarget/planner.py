@@ -1,0 +1,237 @@
+"""``MotionPlanner``: seat IK, global route and trajectory refinement on one collision model.
+
+Build it once per scene; every request reuses its collision model, IK, router and the OSQP
+problem of the optimiser (whose sparsity never changes between requests or phases).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+
+import numpy as np
+from numpy.typing import NDArray
+
+from demobridge_env.pose import Pose
+from demobridge_env.robot import panda_constants as pc
+from retarget.collision.distance import TABLE_GROUP, Clearances, CollisionModel
+from retarget.collision.robot import RobotSpheres
+from retarget.collision.world import WorldPool
+from retarget.config import PlannerConfig
+from retarget.ik import CollisionAwareIk
+from retarget.route import Router, resample_path
+from retarget.se3 import pose_error, poses_to_matrices
+from retarget.timing import uniform_dt
+from retarget.trajopt import TrackingTargets, TrajectoryOptimizer
+from retarget.types import TABLE, Plan, PlanningFailed, PlanRequest
+
+SEAT_MAX_POSITION_ERROR_M = 0.02
+SEAT_MAX_ORIENTATION_ERROR_RAD = 0.2
+SINGLE_STAGE_SPEED_MPS = 0.2  # nominal TCP speed used to size a single-stage trajectory
+
+
+class MotionPlanner:
+    def __init__(
+        self, world: WorldPool, T_world_base: Pose, config: PlannerConfig | None = None
+    ) -> None:
+        self.config = config or PlannerConfig.load()
+        self.world = world
+        self.robot = RobotSpheres(T_world_base)
+        self.collision = CollisionModel(self.robot, world)
+        self.ik = CollisionAwareIk(self.collision, self.config)
+        self.router = Router(self.collision, self.config)
+        self.trajopt = TrajectoryOptimizer(self.collision, self.config)
+
+    # ------------------------------------------------------------------ request set-up
+    def _configure(self, request: PlanRequest) -> None:
+        """Masks for this request: the carried object moves from the world to the hand."""
+        self.world.group_active[:] = True
+        self.robot.set_finger_opening(request.finger_opening_m)
+        if request.attach is None:
+            self.robot.detach()
+            return
+        name = request.attach.object_name
+        self.world.set_active(name, False)
+        obj = self.world.objects[name]
+        centers_tcp = request.attach.T_tcp_object.transform_points(obj.centers_local)
+        self.robot.attach(centers_tcp, obj.radii)
+
+    def clearances(self, request: PlanRequest) -> Clearances:
+        cfg = self.config
+        T, tau = cfg.knots, cfg.taper_knots
+        taper = np.full(T, cfg.clearance_m)
+        taper[T - tau :] = np.linspace(cfg.clearance_m, cfg.grasp_clearance_m, tau)
+        group = None
+        if request.taper_target == TABLE:
+            group = TABLE_GROUP
+        elif request.taper_target is not None:
+            group = self.world.group_index(request.taper_target)
+        return Clearances(
+            obstacle_m=cfg.clearance_m,
+            table_m=cfg.table_standoff_m,
+            self_m=cfg.self_clearance_m,
+            taper_group=group,
+            taper_m=taper,
+            taper_attached_only=request.attach is not None,
+        )
+
+    @staticmethod
+    def _at_knot(clear: Clearances, t: int) -> Clearances:
+        taper = None if clear.taper_m is None else clear.taper_m[t : t + 1]
+        return Clearances(
+            clear.obstacle_m,
+            clear.table_m,
+            clear.self_m,
+            clear.taper_group,
+            taper,
+            clear.taper_attached_only,
+        )
+
+    def _targets(self, request: PlanRequest) -> TrackingTargets:
+        cfg, w = self.config, self.config.weights
+        T = cfg.knots
+        T_goal = request.goal.as_matrix()
+        w_pos, w_rot = np.zeros(T), np.zeros(T)
+        if request.reference is not None:
+            T_ref = _resample_poses(request.reference, T)
+            w_pos[1:], w_rot[1:] = w.track_position, w.track_orientation
+        else:
+            T_ref = np.repeat(T_goal[None], T, axis=0)
+        T_ref[-1] = T_goal
+        w_pos[-1], w_rot[-1] = w.terminal_position, w.terminal_orientation
+        return TrackingTargets(T_ref, w_pos, w_rot)
+
+    # ------------------------------------------------------------------ planning
+    def plan(self, request: PlanRequest) -> Plan:
+        times: dict[str, float] = {}
+        self._configure(request)
+        clear = self.clearances(request)
+        targets = self._targets(request)
+        T = self.config.knots
+        q0 = request.q_start
+        if request.mode == "single":
+            Q_seed = np.repeat(q0[None], T, axis=0)
+            tcp0, _ = self.robot.tcp(q0[None])
+            dist = float(np.linalg.norm(tcp0[0, :3, 3] - request.goal.position))
+            dt = max(2.0, dist / SINGLE_STAGE_SPEED_MPS) / (T - 1)
+        else:
+            Q_seed, dt = self._global_stage(request, clear, targets, times)
+        with _timed(times, "refine"):
+            result = self.trajopt.optimize(Q_seed, targets, clear, dt)
+        return self._finish(request, result.q, result.iterations, clear, times)
+
+    def _global_stage(
+        self,
+        request: PlanRequest,
+        clear: Clearances,
+        targets: TrackingTargets,
+        times: dict[str, float],
+    ) -> tuple[NDArray[np.float64], float]:
+        T = self.config.knots
+        q0 = request.q_start
+        final = self._at_knot(clear, T - 1)
+        T_goal = request.goal.as_matrix()
+        Q_sweep = None
+        with _timed(times, "route_sweep"):
+            if request.reference is not None:
+                per_knot = [self._at_knot(clear, t) for t in range(T)]
+                Q_sweep = self.router.sweep(q0, targets.T_world_tcp, per_knot)
+        with _timed(times, "seat_ik"):
+            rng = np.random.default_rng(request.seed)
+            seeds = [q0] if Q_sweep is None else [Q_sweep[-1], q0]
+            seeds.append(pc.Q_HOME)
+            seeds += list(rng.uniform(pc.Q_MIN, pc.Q_MAX, (self.config.seat_ik.random_seeds, 7)))
+            seat = self.ik.seat(T_goal, seeds, final)
+        if seat is None:
+            raise PlanningFailed(
+                "seat_ik",
+                f"no collision-free configuration near the goal from {len(seeds)} seeds",
+                times,
+            )
+        if (
+            seat.position_error_m > SEAT_MAX_POSITION_ERROR_M
+            or seat.orientation_error_rad > SEAT_MAX_ORIENTATION_ERROR_RAD
+        ):
+            raise PlanningFailed(
+                "seat_ik",
+                f"goal unreachable without collision: the best seat is "
+                f"{seat.position_error_m * 1e3:.1f} mm and "
+                f"{np.rad2deg(seat.orientation_error_rad):.1f} deg away",
+                times,
+            )
+        if Q_sweep is not None:
+            Q0 = Q_sweep
+        else:
+            with _timed(times, "route_rrt"):
+                path = self.router.rrt_connect(q0, seat.q, final, seed=request.seed)
+            if path is None:
+                raise PlanningFailed(
+                    "route",
+                    f"RRT-Connect found no collision-free path in "
+                    f"{self.config.route.time_budget_s:.2f} s",
+                    times,
+                )
+            Q0 = resample_path(path, T)
+        tc = self.config.timing
+        dt = 1.3 * uniform_dt(Q0, tc.velocity_scale, tc.acceleration_scale)
+        return Q0, max(dt, 2.0 / (T - 1))
+
+    def _finish(
+        self,
+        request: PlanRequest,
+        Q: NDArray[np.float64],
+        iterations: int,
+        clear: Clearances,
+        times: dict[str, float],
+    ) -> Plan:
+        tc = self.config.timing
+        dt = uniform_dt(Q, tc.velocity_scale, tc.acceleration_scale)
+        T_tcp, _ = self.robot.tcp(Q[-1:])
+        e = pose_error(request.goal.as_matrix()[None], T_tcp)[0]
+        shortfall = -self.collision.clearance(Q, clear)
+        obstacle_groups = tuple(
+            g
+            for g in range(len(self.world.groups))
+            if clear.taper_group is None or g != clear.taper_group
+        )
+        groups = (
+            obstacle_groups if clear.taper_group == TABLE_GROUP else (*obstacle_groups, TABLE_GROUP)
+        )
+        min_clear = float(self.collision.min_distance(Q, groups).min())
+        return Plan(
+            q=Q,
+            dt=dt,
+            mode=request.mode,
+            endpoint_position_error_m=float(np.linalg.norm(e[:3])),
+            endpoint_orientation_error_rad=float(np.linalg.norm(e[3:])),
+            min_clearance_m=min_clear,
+            max_violation_m=float(max(shortfall.max(), 0.0)),
+            stage_times_s=times,
+            iterations=iterations,
+        )
+
+
+def _resample_poses(poses: NDArray[np.float64], knots: int) -> NDArray[np.float64]:
+    """Resample ``(K, 7)`` pose rows to ``knots`` transforms, evenly in path length."""
+    seg = np.linalg.norm(np.diff(poses[:, :3], axis=0), axis=1)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    s = s / s[-1] if s[-1] > 1e-9 else np.linspace(0.0, 1.0, len(poses))
+    u = np.linspace(0.0, 1.0, knots)
+    pos = np.stack([np.interp(u, s, poses[:, j]) for j in range(3)], axis=1)
+    quats = poses[:, 3:].copy()
+    for i in range(1, len(quats)):  # keep neighbours in the same hemisphere
+        if quats[i] @ quats[i - 1] < 0:
+            quats[i] = -quats[i]
+    quat = np.stack([np.interp(u, s, quats[:, j]) for j in range(4)], axis=1)
+    quat /= np.linalg.norm(quat, axis=1, keepdims=True)
+    return poses_to_matrices(np.concatenate([pos, quat], axis=1))
+
+
+@contextmanager
+def _timed(times: dict[str, float], stage: str) -> Iterator[None]:
+    start = time.perf_counter()
+    try:
+        yield
+    finally:
+        times[stage] = times.get(stage, 0.0) + time.perf_counter() - start

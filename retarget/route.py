@@ -1,0 +1,188 @@
+"""The global route: a collision-aware sweep of a reference path, or OMPL RRT-Connect.
+
+RRT-Connect runs on our sphere model. Its motion validator checks a whole edge in one batched
+call: it samples the edge, and certifies each gap between samples when the clearances at its
+two ends together exceed the largest distance any robot point can travel across it (a
+conservative bound from per-joint lever arms); uncertified gaps are split until they are
+certified or a sample collides.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+from ompl import base as ob
+from ompl import geometric as og
+from ompl import util as ou
+
+from demobridge_env.robot import panda_constants as pc
+from retarget.collision.distance import Clearances, CollisionModel
+from retarget.config import PlannerConfig
+from retarget.ik import CollisionAwareIk
+
+ou.setLogLevel(ou.LogLevel.LOG_WARN)
+
+SWEEP_ITERATIONS = 6  # IK steps per reference frame (warm-started from the previous one)
+RRT_RANGE_RAD = 1.0
+SHORTCUT_TRIES = 30
+INITIAL_SAMPLE_TRAVEL_M = 0.04  # first pass of the motion check: one sample per 4 cm
+MAX_SPLITS = 12
+
+
+def _seed_ompl(seed: int) -> None:
+    """Re-seed OMPL's seed generator so the next planner samples deterministically.
+
+    OMPL warns when re-seeding after sampling has begun; the new seed still applies to
+    every sampler created afterwards, which is what each plan does.
+    """
+    level = ou.getLogLevel()
+    ou.setLogLevel(ou.LogLevel.LOG_NONE)
+    ou.RNG.setSeed(seed + 1)  # 0 means "random" to OMPL
+    ou.setLogLevel(level)
+
+
+def lever_arms(collision: CollisionModel, samples: int = 256, seed: int = 0) -> NDArray:
+    """Per joint, an upper bound on how far any sphere surface point lies from its axis."""
+    rng = np.random.default_rng(seed)
+    q = rng.uniform(pc.Q_MIN, pc.Q_MAX, size=(samples, 7))
+    state = collision.robot.evaluate(q, with_jacobians=False)
+    F = collision.robot.frames(q)
+    origins = F[:, 1:8, :3, 3]  # (N, 7, 3)
+    reach = np.linalg.norm(state.centers[:, :, None] - origins[:, None], axis=-1)
+    reach += state.radii[None, :, None]
+    return 1.1 * reach.max(axis=(0, 1))
+
+
+def resample_path(path: NDArray[np.float64], knots: int) -> NDArray[np.float64]:
+    """Resample a joint path ``(N, 7)`` to ``knots`` points evenly spaced in arc length."""
+    if len(path) == 1:
+        return np.repeat(path, knots, axis=0)
+    seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    if s[-1] < 1e-12:
+        return np.repeat(path[:1], knots, axis=0)
+    t = np.linspace(0.0, s[-1], knots)
+    return np.stack([np.interp(t, s, path[:, j]) for j in range(7)], axis=1)
+
+
+class _BatchMotionValidator(ob.MotionValidator):
+    def __init__(self, si: ob.SpaceInformation, router: Router) -> None:
+        super().__init__(si)
+        self.router = router
+
+    def checkMotion(self, s1: ob.State, s2: ob.State, *args: object) -> bool:
+        a = np.array([s1[i] for i in range(7)])
+        b = np.array([s2[i] for i in range(7)])
+        return self.router.motion_valid(a, b)
+
+
+class Router:
+    def __init__(self, collision: CollisionModel, config: PlannerConfig) -> None:
+        self.collision = collision
+        self.config = config
+        self.ik = CollisionAwareIk(collision, config)
+        self.levers = lever_arms(collision)
+        self._clear = Clearances(0.0, 0.0)
+        self._threshold = 0.0
+        self.validity_calls = 0
+
+    # ------------------------------------------------------------------ validity
+    def _margin(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Clearance above the route's threshold for each row of ``q`` (>= 0: valid)."""
+        self.validity_calls += len(np.atleast_2d(q))
+        return self.collision.clearance(q, self._clear) - self._threshold
+
+    def motion_valid(self, a: NDArray[np.float64], b: NDArray[np.float64]) -> bool:
+        travel = float(self.levers @ np.abs(b - a))
+        n = max(2, int(np.ceil(travel / INITIAL_SAMPLE_TRAVEL_M)) + 1)
+        s = np.linspace(0.0, 1.0, n)
+        for _ in range(MAX_SPLITS):
+            c = self._margin(a + s[:, None] * (b - a))
+            if np.any(c < 0):
+                return False
+            gap_travel = travel * np.diff(s)
+            bad = np.flatnonzero(c[:-1] + c[1:] < gap_travel)
+            bad = bad[gap_travel[bad] > self.config.route.motion_resolution_m]
+            if len(bad) == 0:
+                return True
+            s = np.unique(np.concatenate([s, (s[bad] + s[bad + 1]) / 2]))
+        return False
+
+    # ------------------------------------------------------------------ RRT-Connect
+    def rrt_connect(
+        self,
+        q_start: NDArray[np.float64],
+        q_goal: NDArray[np.float64],
+        clear: Clearances,
+        seed: int = 0,
+    ) -> NDArray[np.float64] | None:
+        """A collision-free joint path from start to goal ``(N, 7)``, or None on timeout."""
+        cfg = self.config.route
+        self._clear = clear
+        ends = self.collision.clearance(np.stack([q_start, q_goal]), clear)
+        # Start or goal may sit in light contact (a grasp); never demand more than they have.
+        self._threshold = min(cfg.validity_margin_m, float(ends.min()) - 1e-4)
+        if self.motion_valid(q_start, q_goal):
+            return np.stack([q_start, q_goal])
+        _seed_ompl(seed)
+        space = ob.RealVectorStateSpace(7)
+        bounds = ob.RealVectorBounds(7)
+        for j in range(7):
+            bounds.setLow(j, float(pc.Q_MIN[j]))
+            bounds.setHigh(j, float(pc.Q_MAX[j]))
+        space.setBounds(bounds)
+        ss = og.SimpleSetup(space)
+        ss.setStateValidityChecker(
+            lambda s: bool(self._margin(np.array([s[i] for i in range(7)]))[0] >= 0)
+        )
+        si = ss.getSpaceInformation()
+        validator = _BatchMotionValidator(si, self)
+        si.setMotionValidator(validator)
+        start, goal = space.allocState(), space.allocState()
+        for j in range(7):
+            start[j], goal[j] = float(q_start[j]), float(q_goal[j])
+        ss.setStartAndGoalStates(start, goal)
+        planner = og.RRTConnect(si)
+        planner.setRange(RRT_RANGE_RAD)
+        ss.setPlanner(planner)
+        solved = ss.solve(cfg.time_budget_s)
+        self._validator = validator  # OMPL holds it only by reference
+        if not solved or not ss.haveExactSolutionPath():
+            return None
+        path = ss.getSolutionPath()
+        out = np.array(
+            [[path.getState(i)[j] for j in range(7)] for i in range(path.getStateCount())]
+        )
+        return self.shortcut(out, np.random.default_rng(seed)) if cfg.simplify else out
+
+    def shortcut(self, path: NDArray[np.float64], rng: np.random.Generator) -> NDArray:
+        """Deterministic random shortcutting: join two waypoints when the straight motion
+        between them is valid, dropping the ones in between."""
+        path = path.copy()
+        for _ in range(SHORTCUT_TRIES):
+            if len(path) <= 2:
+                break
+            i, j = sorted(rng.choice(len(path), size=2, replace=False))
+            if j - i < 2:
+                continue
+            if self.motion_valid(path[i], path[j]):
+                path = np.concatenate([path[: i + 1], path[j:]])
+        return path
+
+    # ------------------------------------------------------------------ reference sweep
+    def sweep(
+        self,
+        q_start: NDArray[np.float64],
+        T_refs: NDArray[np.float64],
+        clear_per_knot: list[Clearances],
+    ) -> NDArray[np.float64]:
+        """IK along reference TCP poses ``(T, 4, 4)``, warm-started frame to frame."""
+        Q = np.empty((len(T_refs), 7))
+        Q[0] = q = q_start
+        for t in range(1, len(T_refs)):
+            for _ in range(SWEEP_ITERATIONS):
+                q, e = self.ik.step(q, T_refs[t], clear_per_knot[t], max_step=0.1)
+                if np.linalg.norm(e[:3]) < 1e-3 and np.linalg.norm(e[3:]) < 1e-2:
+                    break
+            Q[t] = q
+        return Q

@@ -1,0 +1,34 @@
+"""Time parameterisation: the uniform knot spacing that keeps a path within joint limits."""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from demobridge_env.robot import panda_constants as pc
+
+MIN_DT_S = 0.01
+
+
+def uniform_dt(
+    q: NDArray[np.float64], velocity_scale: float = 1.0, acceleration_scale: float = 1.0
+) -> float:
+    """The smallest knot spacing ``dt`` at which finite-difference velocities and
+    accelerations of ``q (T, 7)`` stay within the scaled Panda limits."""
+    vel = np.abs(np.diff(q, axis=0)) / (pc.DQ_MAX * velocity_scale)
+    acc = np.abs(np.diff(q, n=2, axis=0)) / (pc.DDQ_MAX * acceleration_scale)
+    dt_v = float(vel.max(initial=0.0))
+    dt_a = float(np.sqrt(acc.max(initial=0.0)))
+    return max(dt_v, dt_a, MIN_DT_S)
+
+
+def limits_ok(q: NDArray[np.float64], dt: float, tol: float = 1e-6) -> bool:
+    """Whether ``q (T, 7)`` sampled every ``dt`` respects position, velocity, acceleration."""
+    vel = np.abs(np.diff(q, axis=0)) / dt
+    acc = np.abs(np.diff(q, n=2, axis=0)) / dt**2
+    return bool(
+        np.all(q >= pc.Q_MIN - tol)
+        and np.all(q <= pc.Q_MAX + tol)
+        and np.all(vel <= pc.DQ_MAX * (1 + tol))
+        and np.all(acc <= pc.DDQ_MAX * (1 + tol))
+    )
