@@ -43,16 +43,21 @@ def bench_env(
             base.step(action)
 
     raw_data = mujoco.MjData(base.model)
-    raw_data.qpos[:] = base.data.qpos
-    raw_data.ctrl[:] = base.data.ctrl
+    state = base.get_state().physics
+    mujoco.mj_setState(base.model, raw_data, state, mujoco.mjtState.mjSTATE_INTEGRATION)
     n_sub = base.n_substeps
 
     def run_raw() -> None:
         for _ in range(steps):
             mujoco.mj_step(base.model, raw_data, nstep=n_sub)
 
-    env_rate = _median_rate(run_env, steps * n_sub, repeats)
-    raw_rate = _median_rate(run_raw, steps * n_sub, repeats)
+    # Interleave the two so drifting machine load hits both alike; report medians.
+    env_rates, raw_rates = [], []
+    for _ in range(repeats):
+        env_rates.append(_median_rate(run_env, steps * n_sub, 1))
+        raw_rates.append(_median_rate(run_raw, steps * n_sub, 1))
+    env_rate, raw_rate = float(np.median(env_rates)), float(np.median(raw_rates))
+    ratios = np.array(env_rates) / np.array(raw_rates)
 
     renderer = LazyRenderer(base.model)
     camera = base.compiled.camera_names[0]
@@ -76,7 +81,8 @@ def bench_env(
         "env_physics_steps_per_s": env_rate,
         "raw_physics_steps_per_s": raw_rate,
         "env_steps_per_s": env_rate / n_sub,
-        "step_overhead_ratio": env_rate / raw_rate,
+        "step_overhead_ratio": float(np.median(ratios)),
+        "step_overhead_ratio_range": [float(ratios.min()), float(ratios.max())],
         "render_fps": render_fps,
         "repeats": repeats,
     }
@@ -90,7 +96,8 @@ def format_report(r: dict[str, Any]) -> str:
         f"({r['physics_steps_per_env_step']} physics steps each)",
         f"  physics via env      : {r['env_physics_steps_per_s']:8.0f} mj_step/s",
         f"  physics raw mj_step  : {r['raw_physics_steps_per_s']:8.0f} mj_step/s",
-        f"  step overhead ratio  : {r['step_overhead_ratio']:8.3f}  (env / raw, 1.0 = no overhead)",
+        f"  step overhead ratio  : {r['step_overhead_ratio']:8.3f}  (env / raw, 1.0 = no overhead; "
+        f"range {r['step_overhead_ratio_range'][0]:.3f}-{r['step_overhead_ratio_range'][1]:.3f})",
     ]
     lines += [f"  render {k:>9}     : {v:8.1f} frames/s" for k, v in r["render_fps"].items()]
     return "\n".join(lines)

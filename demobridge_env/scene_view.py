@@ -36,6 +36,10 @@ class SceneView:
     def time_s(self) -> float:
         return float(self.data.time)
 
+    def object_position(self, name: str) -> NDArray[np.float64]:
+        """World position of the object's frame (cheaper than ``object_pose``)."""
+        return self.data.xpos[self._body_id(name)].copy()
+
     def object_pose(self, name: str) -> Pose:
         body = self._body_id(name)
         return Pose(self.data.xpos[body].copy(), self.data.xquat[body].copy())

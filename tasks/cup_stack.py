@@ -76,16 +76,15 @@ class CupStack(Task):
 
     def success_condition(self, view: SceneView) -> bool:
         tol = self.tolerances
-        large = view.object_pose("cup_large").position
-        small = view.object_pose("cup_small").position
+        large, small = view.object_position("cup_large"), view.object_position("cup_small")
+        if float(np.linalg.norm(large[:2] - small[:2])) > tol.max_axis_offset_m:
+            return False  # the cheap check first: this runs at every env step
         z_large, z_small = view.object_z_axis("cup_large"), view.object_z_axis("cup_small")
         axis_angle = float(np.arccos(np.clip(z_large @ z_small, -1.0, 1.0)))
         rim = small + z_small * SMALL_HEIGHT_M
-        offset = float(np.linalg.norm(large[:2] - small[:2]))
         return (
             axis_angle <= tol.max_axis_angle_rad
             and common.tilt_rad(view, "cup_small") <= tol.max_small_tilt_rad
-            and offset <= tol.max_axis_offset_m
             and abs(large[2] - rim[2]) <= tol.max_height_error_m
             and common.at_rest(view, "cup_large", tol.max_speed_mps, tol.max_ang_speed_radps)
             and common.at_rest(view, "cup_small", tol.max_speed_mps, tol.max_ang_speed_radps)

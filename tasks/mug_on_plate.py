@@ -77,14 +77,12 @@ class MugOnPlate(Task):
 
     def success_condition(self, view: SceneView) -> bool:
         tol = self.tolerances
-        mug = view.object_pose("mug").position
-        plate = view.object_pose("plate").position
-        offset = float(np.linalg.norm(mug[:2] - plate[:2]))
-        height_error = abs(mug[2] - (plate[2] + PLATE_THICKNESS_M))
+        mug, plate = view.object_position("mug"), view.object_position("plate")
+        # Cheapest checks first: this runs at every env step.
         return (
-            common.tilt_rad(view, "mug") <= tol.max_tilt_rad
-            and offset <= tol.max_center_offset_m
-            and height_error <= tol.max_height_error_m
+            float(np.linalg.norm(mug[:2] - plate[:2])) <= tol.max_center_offset_m
+            and abs(mug[2] - (plate[2] + PLATE_THICKNESS_M)) <= tol.max_height_error_m
+            and common.tilt_rad(view, "mug") <= tol.max_tilt_rad
             and common.at_rest(view, "mug", tol.max_speed_mps, tol.max_ang_speed_radps)
             and not view.fingers_touch("mug")
         )

@@ -81,12 +81,13 @@ class PourMilk(Task):
 
     def success_condition(self, view: SceneView) -> bool:
         tol = self.tolerances
+        if common.tilt_rad(view, "carton") < tol.min_tilt_rad:
+            return False  # the cheap check first: this runs at every env step
         spout = self.spout_position(view)
-        mug = view.object_pose("mug").position
+        mug = view.object_position("mug")
         rim_z = mug[2] + MUG_HEIGHT_M
         return (
             view.is_grasped("carton")
-            and common.tilt_rad(view, "carton") >= tol.min_tilt_rad
             and float(np.linalg.norm(spout[:2] - mug[:2])) <= tol.max_spout_offset_m
             and tol.min_spout_height_m <= spout[2] - rim_z <= tol.max_spout_height_m
         )
