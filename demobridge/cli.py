@@ -29,6 +29,14 @@ def _cmd_bench_env(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_bench_planner_speed(args: argparse.Namespace) -> int:
+    from retarget.bench.speed import format_speed_report, run_speed_bench
+
+    report = run_speed_bench(args.scenes, args.seed, args.obstacles)
+    print(json.dumps(report, indent=2) if args.json else format_speed_report(report))
+    return 0
+
+
 def _cmd_envs(args: argparse.Namespace) -> int:
     from demobridge_env import ENV_IDS
 
@@ -60,6 +68,14 @@ def build_parser() -> argparse.ArgumentParser:
     benv.add_argument("--repeats", type=int, default=5)
     benv.add_argument("--json", action="store_true", help="print the figures as JSON")
     benv.set_defaults(func=_cmd_bench_env)
+    bspeed = bench_sub.add_parser(
+        "planner-speed", help="planner wall time per stage on generated cluttered scenes"
+    )
+    bspeed.add_argument("--scenes", type=int, default=20)
+    bspeed.add_argument("--seed", type=int, default=0)
+    bspeed.add_argument("--obstacles", type=int, default=120, help="clutter spheres per scene")
+    bspeed.add_argument("--json", action="store_true", help="print the figures as JSON")
+    bspeed.set_defaults(func=_cmd_bench_planner_speed)
     return parser
 
 

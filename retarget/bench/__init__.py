@@ -1,0 +1,1 @@
+"""Planner benchmarks: scene generators and the runners behind ``demobridge bench``."""
