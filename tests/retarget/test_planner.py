@@ -173,3 +173,26 @@ def test_goal_inside_an_obstacle_fails_in_seat_ik() -> None:
     with pytest.raises(PlanningFailed) as err:
         planner.plan(PlanRequest(q_start=pc.Q_HOME, goal=goal))
     assert err.value.stage == "seat_ik"
+
+
+def test_reference_path_is_followed_over_the_wall(
+    wall_planner: MotionPlanner,
+    wall_audit: CollisionAudit,
+    wall_start: np.ndarray,
+    wall_goal: Pose,
+) -> None:
+    # A demonstrated arc that lifts the TCP over the wall's top (z = 0.52 m).
+    T0, _ = wall_planner.robot.tcp(wall_start[None])
+    p0, p1 = T0[0, :3, 3], wall_goal.position
+    s = np.linspace(0.0, 1.0, 40)
+    path = p0 + s[:, None] * (p1 - p0)
+    path[:, 2] += 0.42 * np.sin(np.pi * s)
+    reference = np.concatenate([path, np.tile(wall_goal.quat_wxyz, (40, 1))], axis=1)
+    plan = wall_planner.plan(PlanRequest(q_start=wall_start, goal=wall_goal, reference=reference))
+    assert plan.endpoint_position_error_m < GOAL_TOL_M
+    assert not wall_audit.check(plan.q).collides()
+    tcp, _ = wall_planner.robot.tcp(plan.q)
+    # Every knot stays near the demonstrated arc (distance to the nearest reference point).
+    gaps = np.linalg.norm(tcp[:, None, :3, 3] - path[None], axis=-1).min(axis=1)
+    assert np.median(gaps) < 0.03
+    assert tcp[:, 2, 3].max() > 0.55  # it really went over the top
