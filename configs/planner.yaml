@@ -3,7 +3,7 @@ format_version: 1
 knots: 64                 # T, knots of the optimised joint trajectory
 taper_knots: 12           # tau, final knots over which the grasp object's clearance tapers
 clearance_m: 0.01         # delta, clearance kept from obstacles and the floor
-grasp_clearance_m: -0.002 # the tapered clearance reached at the last knot, grasp object only
+grasp_clearance_m: 0.003  # the tapered clearance reached at the last knot, grasp object only
 table_standoff_m: 0.01    # robot spheres stay this far above the table top
 self_clearance_m: 0.0     # between spheres of non-adjacent links
 active_pairs_per_knot: 24 # collision rows per knot in the QP (fixed sparsity)
@@ -30,10 +30,10 @@ seat_ik:
   position_tolerance_m: 0.001
   orientation_tolerance_rad: 0.01
 route:
-  time_budget_s: 1.0
+  time_budget_s: 3.0
   validity_margin_m: 0.005
   motion_resolution_m: 0.004
   simplify: true
 timing:
-  velocity_scale: 0.6     # fraction of the Panda's velocity limits used when time-parameterising
-  acceleration_scale: 0.6
+  velocity_scale: 0.4     # fraction of the Panda's velocity limits used when time-parameterising
+  acceleration_scale: 0.4

@@ -37,6 +37,34 @@ def _cmd_bench_planner_speed(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_bench_planner(args: argparse.Namespace) -> int:
+    from retarget.bench.methods import METHODS, make_method
+    from retarget.bench.runner import run_planner_bench, summary, table
+
+    def both(value: str, choices: tuple[str, str]) -> list[str]:
+        return list(choices) if value == "both" else [value]
+
+    methods = [make_method(m) for m in (args.methods or list(METHODS))]
+    if args.scenes < 1:
+        raise DemoBridgeError(f"--scenes must be >= 1, got {args.scenes}")
+    report = run_planner_bench(
+        both(args.split, ("base", "attach")),
+        both(args.setting, ("goal", "reference")),
+        methods,
+        args.scenes,
+        args.seed,
+        Path(args.out) if args.out else None,
+    )
+    if args.json:
+        print(json.dumps(summary(report), allow_nan=False))
+    else:
+        print(table(report))
+        print(f"wall time: {report['wall_time_s']:.0f} s")
+        if args.out:
+            print(f"wrote {Path(args.out) / 'results.json'} and planner_bench.png")
+    return 0
+
+
 def _cmd_envs(args: argparse.Namespace) -> int:
     from demobridge_env import ENV_IDS
 
@@ -68,6 +96,22 @@ def build_parser() -> argparse.ArgumentParser:
     benv.add_argument("--repeats", type=int, default=5)
     benv.add_argument("--json", action="store_true", help="print the figures as JSON")
     benv.set_defaults(func=_cmd_bench_env)
+    bplan = bench_sub.add_parser(
+        "planner", help="the synthetic planner benchmark (the paper's Table 1) as env rollouts"
+    )
+    bplan.add_argument("--split", choices=("base", "attach", "both"), default="both")
+    bplan.add_argument("--setting", choices=("goal", "reference", "both"), default="both")
+    bplan.add_argument(
+        "--methods",
+        nargs="+",
+        default=None,
+        help="trajopt trajopt-seg single multi (default: all), or module:Class for your own",
+    )
+    bplan.add_argument("--scenes", type=int, default=50)
+    bplan.add_argument("--seed", type=int, default=0)
+    bplan.add_argument("--out", default=None, help="folder for results.json and the plot")
+    bplan.add_argument("--json", action="store_true", help="print the aggregate as JSON")
+    bplan.set_defaults(func=_cmd_bench_planner)
     bspeed = bench_sub.add_parser(
         "planner-speed", help="planner wall time per stage on generated cluttered scenes"
     )

@@ -32,7 +32,14 @@ ObsType = Literal["state", "pixels_agent_pos"]
 OBS_TYPES: tuple[str, ...] = ("state", "pixels_agent_pos")
 STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
 ACTION_DIM = pc.NUM_JOINTS + 1
-SETTLE_S = 0.25  # physics time run at reset so objects come to rest before the first observation
+SETTLE_S = 0.25
+# q: 7 joint angles; object_poses: {name: Pose or 7-vector}; gripper_opening_m: start closed
+# on an object of this width (the gripper command is then "closed").
+RESET_OPTIONS = (
+    "q",
+    "object_poses",
+    "gripper_opening_m",
+)  # physics time run at reset so objects come to rest before the first observation
 
 
 @dataclass(frozen=True)
@@ -182,11 +189,11 @@ class DemoBridgeEnv(gym.Env[dict[str, Any], NDArray[np.float32]]):
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[dict[str, Any], dict[str, Any]]:
         super().reset(seed=seed)
-        options = dict(options or {})
-        unknown = set(options) - {"q", "object_poses"}
+        options = {**self.task_spec.default_reset_options(), **(options or {})}
+        unknown = set(options) - set(RESET_OPTIONS)
         if unknown:
             raise DemoBridgeError(
-                f"unknown reset option(s) {sorted(unknown)}; valid: 'q', 'object_poses'"
+                f"unknown reset option(s) {sorted(unknown)}; valid: {', '.join(RESET_OPTIONS)}"
             )
         model, data = self.model, self.data
         mujoco.mj_resetData(model, data)
@@ -195,9 +202,19 @@ class DemoBridgeEnv(gym.Env[dict[str, Any], NDArray[np.float32]]):
         if q.shape != (pc.NUM_JOINTS,) or not np.all(np.isfinite(q)):
             raise DemoBridgeError(f"reset option 'q' must be 7 finite angles, got {q!r}")
         data.qpos[self._arm_qpos] = q
-        data.qpos[self._finger_qpos] = pc.FINGER_MAX_M
         data.ctrl[self._arm_act] = q
-        data.ctrl[self._grip_act] = pc.FINGER_MAX_M
+        opening = options.get("gripper_opening_m")
+        if opening is None:
+            data.qpos[self._finger_qpos] = pc.FINGER_MAX_M
+            data.ctrl[self._grip_act] = pc.FINGER_MAX_M
+        else:  # start holding something this wide, the gripper squeezing
+            if not 0.0 <= float(opening) <= pc.GRIPPER_MAX_OPENING_M:
+                raise DemoBridgeError(
+                    f"reset option 'gripper_opening_m' must be in [0, "
+                    f"{pc.GRIPPER_MAX_OPENING_M}], got {opening}"
+                )
+            data.qpos[self._finger_qpos] = float(opening) / 2
+            data.ctrl[self._grip_act] = 0.0
 
         poses = self.task_spec.sample_initial_poses(self.np_random)
         poses.update(options.get("object_poses", {}))

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -41,6 +42,10 @@ class Task(ABC):
     @abstractmethod
     def success_condition(self, view: SceneView) -> bool:
         """Whether the goal condition holds in this instant (the env times ``success_hold_s``)."""
+
+    def default_reset_options(self) -> dict[str, Any]:
+        """Reset options this task always wants (a caller's own options override them)."""
+        return {}
 
 
 class SceneOnlyTask(Task):

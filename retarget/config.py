@@ -94,7 +94,7 @@ class PlannerConfig:
     knots: int = 64
     taper_knots: int = 12
     clearance_m: float = 0.01
-    grasp_clearance_m: float = -0.002
+    grasp_clearance_m: float = 0.002
     table_standoff_m: float = 0.01
     self_clearance_m: float = 0.0
     active_pairs_per_knot: int = 24

@@ -120,21 +120,38 @@ class CollisionAwareIk:
         seeds: list[NDArray[np.float64]],
         clear: Clearances,
     ) -> IkResult | None:
-        """The deepest collision-free seat over the seeds (smallest residual), or None."""
+        """The deepest collision-free seat over the seeds (smallest residual), or None.
+
+        Stops at the first seed that converges."""
+        found = self.seat_candidates(T_target, seeds, clear, stop_at_first=True)
+        return found[0] if found else None
+
+    def seat_candidates(
+        self,
+        T_target: NDArray[np.float64],
+        seeds: list[NDArray[np.float64]],
+        clear: Clearances,
+        stop_at_first: bool = False,
+    ) -> list[IkResult]:
+        """Collision-free seats from the seeds, best (smallest residual) first; converged
+        seats from different seeds are all kept, in seed order, ahead of the rest."""
         cfg = self.config.seat_ik
-        best: IkResult | None = None
+        converged: list[IkResult] = []
+        partial: list[IkResult] = []
         for seed in seeds:
             result = self.solve(seed, T_target, clear)
             if not result.collision_free:
                 continue
-            if best is None or _residual(result) < _residual(best):
-                best = result
             if (
                 result.position_error_m < cfg.position_tolerance_m
                 and result.orientation_error_rad < cfg.orientation_tolerance_rad
             ):
-                break
-        return best
+                converged.append(result)
+                if stop_at_first:
+                    break
+            else:
+                partial.append(result)
+        return converged + sorted(partial, key=_residual)
 
 
 def _residual(r: IkResult) -> float:

@@ -29,6 +29,8 @@ from retarget.types import TABLE, Plan, PlanningFailed, PlanRequest
 SEAT_MAX_POSITION_ERROR_M = 0.02
 SEAT_MAX_ORIENTATION_ERROR_RAD = 0.2
 SINGLE_STAGE_SPEED_MPS = 0.2  # nominal TCP speed used to size a single-stage trajectory
+APPROACH_M = 0.08  # goal-only routes end with a straight approach of this length
+APPROACH_SLACK_M = 0.002
 
 
 class MotionPlanner:
@@ -103,6 +105,15 @@ class MotionPlanner:
         return TrackingTargets(T_ref, w_pos, w_rot)
 
     # ------------------------------------------------------------------ planning
+    def refine_from(self, request: PlanRequest, Q_seed: NDArray[np.float64], dt: float) -> Plan:
+        """Refinement alone from a caller's seed ``(T, 7)`` (baselines plug in here)."""
+        times: dict[str, float] = {}
+        self._configure(request)
+        clear = self.clearances(request)
+        with _timed(times, "refine"):
+            result = self.trajopt.optimize(Q_seed, self._targets(request), clear, dt)
+        return self._finish(request, result.q, result.iterations, clear, times)
+
     def plan(self, request: PlanRequest) -> Plan:
         times: dict[str, float] = {}
         self._configure(request)
@@ -142,7 +153,8 @@ class MotionPlanner:
             seeds = [q0] if Q_sweep is None else [Q_sweep[-1], q0]
             seeds.append(pc.Q_HOME)
             seeds += list(rng.uniform(pc.Q_MIN, pc.Q_MAX, (self.config.seat_ik.random_seeds, 7)))
-            seat = self.ik.seat(T_goal, seeds, final)
+            seats = self.ik.seat_candidates(T_goal, seeds, final, stop_at_first=Q_sweep is not None)
+        seat = seats[0] if seats else None
         if seat is None:
             raise PlanningFailed(
                 "seat_ik",
@@ -164,7 +176,18 @@ class MotionPlanner:
             Q0 = Q_sweep
         else:
             with _timed(times, "route_rrt"):
-                path = self.router.rrt_connect(q0, seat.q, final, seed=request.seed)
+                approach = None
+                for candidate in seats:  # prefer a seat with a free straight approach
+                    if candidate.position_error_m > seat.position_error_m + 1e-3:
+                        break
+                    approach = self._approach(candidate.q, T_goal, final)
+                    if approach is not None:
+                        seat = candidate
+                        break
+                goal_q = approach[0] if approach is not None else seat.q
+                path = self.router.rrt_connect(q0, goal_q, final, seed=request.seed)
+                if path is not None and approach is not None:
+                    path = np.concatenate([path, approach[1:]])
             if path is None:
                 raise PlanningFailed(
                     "route",
@@ -176,6 +199,28 @@ class MotionPlanner:
         tc = self.config.timing
         dt = 1.3 * uniform_dt(Q0, tc.velocity_scale, tc.acceleration_scale)
         return Q0, max(dt, 2.0 / (T - 1))
+
+    def _approach(
+        self, q_seat: NDArray[np.float64], T_goal: NDArray[np.float64], clear: Clearances
+    ) -> NDArray[np.float64] | None:
+        """A straight retreat from the seat back along the approach axis, reversed.
+
+        Routing to the end of this pre-approach instead of to the seat itself keeps RRT out
+        of the narrow space around a grasp. None when the retreat is not collision-free.
+        """
+        path = [q_seat]
+        q = q_seat
+        axis = T_goal[:3, 2]
+        for s in np.linspace(0.0, APPROACH_M, 9)[1:]:
+            T = T_goal.copy()
+            T[:3, 3] = T_goal[:3, 3] - s * axis
+            q = self.ik.solve(q, T, clear, max_iterations=8).q
+            path.append(q)
+        out = np.array(path[::-1])
+        if self.collision.clearance(out[0], clear)[0] <= 0:
+            return None
+        # The refinement enforces the taper; here, contact within the audit's 2 mm is fine.
+        return out if self.router.path_valid(out, clear, slack_m=APPROACH_SLACK_M) else None
 
     def _finish(
         self,

@@ -9,6 +9,8 @@ certified or a sample collides.
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 from numpy.typing import NDArray
 from ompl import base as ob
@@ -107,6 +109,16 @@ class Router:
                 return True
             s = np.unique(np.concatenate([s, (s[bad] + s[bad + 1]) / 2]))
         return False
+
+    def path_valid(
+        self, path: NDArray[np.float64], clear: Clearances, slack_m: float = 0.0
+    ) -> bool:
+        """Whether every straight segment of ``path`` is collision-free, allowing a shortfall
+        against ``clear`` of the path's own deepest knot plus ``slack_m``."""
+        self._clear = clear
+        deepest = float(self.collision.clearance(path, clear).min())
+        self._threshold = min(0.0, deepest) - slack_m - 1e-4
+        return all(self.motion_valid(a, b) for a, b in itertools.pairwise(path))
 
     # ------------------------------------------------------------------ RRT-Connect
     def rrt_connect(

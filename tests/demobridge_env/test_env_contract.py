@@ -66,7 +66,11 @@ def test_same_seed_and_actions_give_same_trajectory(env_id: str, scene_file: Pat
     assert all(np.all(np.isfinite(x)) for x in a)
 
 
-@pytest.mark.parametrize("env_id", [e for e in ENV_IDS if e != "demobridge/Scene-v0"])
+# Scene-v0 and PlannerBench-v0 fix their object poses by construction.
+FIXED = ("demobridge/Scene-v0", "demobridge/PlannerBench-v0")
+
+
+@pytest.mark.parametrize("env_id", [e for e in ENV_IDS if e not in FIXED])
 def test_seed_changes_initial_object_poses(env_id: str, scene_file: Path) -> None:
     env = make(env_id, scene_file)
     s1 = env.reset(seed=1)[0]["environment_state"]
