@@ -25,7 +25,7 @@ sqp:
   cost_tolerance: 0.0001
   violation_tolerance_m: 0.0005
 seat_ik:
-  random_seeds: 6
+  random_seeds: 10
   max_iterations: 60
   position_tolerance_m: 0.001
   orientation_tolerance_rad: 0.01

@@ -26,6 +26,9 @@ SLACK_QUADRATIC = 1e6  # slack cost: quadratic for a well-conditioned QP, plus a
 SLACK_LINEAR = 1e2
 DAMPING = 1e-4
 LIMIT_MARGIN_RAD = 1e-3
+ENOUGH_SEATS = 4  # seat_candidates stops after this many converged seats
+STALL_WINDOW = 8  # IK gives up when the residual fell < 1 mm over this many steps
+IGNORE_SCENE = None  # pass as ``clear`` for IK that ignores the scene
 
 
 @dataclass(frozen=True)
@@ -52,7 +55,7 @@ class CollisionAwareIk:
         self,
         q: NDArray[np.float64],
         T_target: NDArray[np.float64],
-        clear: Clearances,
+        clear: Clearances | None,
         w_orientation: float = 0.3,
         max_step: float = MAX_STEP_RAD,
     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -61,18 +64,23 @@ class CollisionAwareIk:
         e = pose_error(T_target[None], T_tcp)[0]
         W = np.array([1.0, 1.0, 1.0, w_orientation, w_orientation, w_orientation])
         Jw = J[0] * W[:, None]
-        state = self.collision.robot.evaluate(q[None])
-        act = self.collision.active_set(state, clear, IK_PAIRS, IK_MARGIN_M)
-        rows = np.flatnonzero(act.active[0])
-        m = len(rows)
+        if clear is None:
+            m, rows = 0, np.zeros(0, dtype=int)
+        else:
+            state = self.collision.robot.evaluate(q[None])
+            act = self.collision.active_set(state, clear, IK_PAIRS, IK_MARGIN_M)
+            rows = np.flatnonzero(act.active[0])
+            m = len(rows)
         P = np.zeros((7 + m, 7 + m))
         P[:7, :7] = Jw.T @ Jw + DAMPING * np.eye(7)
         P[7:, 7:] = SLACK_QUADRATIC * np.eye(m)
         c = np.concatenate([-Jw.T @ (W * e), np.full(m, SLACK_LINEAR)])
         G = np.zeros((m, 7 + m))
-        G[:, :7] = -act.gradient[0, rows]
         G[:, 7:] = -np.eye(m)
-        h = act.distance[0, rows] - act.delta[0, rows]
+        h = np.zeros(m)
+        if m:
+            G[:, :7] = -act.gradient[0, rows]
+            h = act.distance[0, rows] - act.delta[0, rows]
         lb = np.concatenate([np.maximum(self.q_lo - q, -max_step), np.zeros(m)])
         ub = np.concatenate([np.minimum(self.q_hi - q, max_step), np.full(m, np.inf)])
         lb[:7] = np.minimum(lb[:7], 0.0)
@@ -88,13 +96,14 @@ class CollisionAwareIk:
         self,
         q_init: NDArray[np.float64],
         T_target: NDArray[np.float64],
-        clear: Clearances,
+        clear: Clearances | None,
         max_iterations: int | None = None,
     ) -> IkResult:
         cfg = self.config.seat_ik
         iters = max_iterations or cfg.max_iterations
         q = np.clip(q_init, self.q_lo, self.q_hi)
         it = 0
+        history: list[float] = []
         while it < iters:
             it += 1
             q_new, e = self.step(q, T_target, clear)
@@ -107,9 +116,13 @@ class CollisionAwareIk:
                 q = q_new
                 break
             q = q_new
+            residual = float(np.linalg.norm(e[:3]) + 0.1 * np.linalg.norm(e[3:]))
+            history.append(residual)
+            if len(history) > STALL_WINDOW and history[-STALL_WINDOW - 1] - residual < 1e-3:
+                break  # stalled (e.g. pinned against an obstacle): another seed will do better
         T_tcp, _ = self.collision.robot.tcp(q[None])
         e = pose_error(T_target[None], T_tcp)[0]
-        clearance = float(self.collision.clearance(q, clear)[0])
+        clearance = np.inf if clear is None else float(self.collision.clearance(q, clear)[0])
         return IkResult(
             q, float(np.linalg.norm(e[:3])), float(np.linalg.norm(e[3:])), clearance, it
         )
@@ -126,6 +139,10 @@ class CollisionAwareIk:
         found = self.seat_candidates(T_target, seeds, clear, stop_at_first=True)
         return found[0] if found else None
 
+    def _converged(self, r: IkResult) -> bool:
+        cfg = self.config.seat_ik
+        return _converged_within(r, cfg.position_tolerance_m, cfg.orientation_tolerance_rad)
+
     def seat_candidates(
         self,
         T_target: NDArray[np.float64],
@@ -135,23 +152,34 @@ class CollisionAwareIk:
     ) -> list[IkResult]:
         """Collision-free seats from the seeds, best (smallest residual) first; converged
         seats from different seeds are all kept, in seed order, ahead of the rest."""
-        cfg = self.config.seat_ik
         converged: list[IkResult] = []
         partial: list[IkResult] = []
         for seed in seeds:
+            if len(converged) >= ENOUGH_SEATS:
+                break
             result = self.solve(seed, T_target, clear)
+            if not (result.collision_free and self._converged(result)):
+                # A hard-constrained local IK stalls against obstacles between seed and goal:
+                # reach the pose ignoring the scene, then push out of collision from there.
+                free = self.solve(seed, T_target, IGNORE_SCENE)
+                repaired = self.solve(free.q, T_target, clear)
+                if repaired.collision_free and (
+                    not result.collision_free or _residual(repaired) < _residual(result)
+                ):
+                    result = repaired
             if not result.collision_free:
                 continue
-            if (
-                result.position_error_m < cfg.position_tolerance_m
-                and result.orientation_error_rad < cfg.orientation_tolerance_rad
-            ):
+            if self._converged(result):
                 converged.append(result)
                 if stop_at_first:
                     break
             else:
                 partial.append(result)
         return converged + sorted(partial, key=_residual)
+
+
+def _converged_within(r: IkResult, position_m: float, orientation_rad: float) -> bool:
+    return r.position_error_m < position_m and r.orientation_error_rad < orientation_rad
 
 
 def _residual(r: IkResult) -> float:

@@ -19,7 +19,7 @@ from retarget.collision.distance import TABLE_GROUP, Clearances, CollisionModel
 from retarget.collision.robot import RobotSpheres
 from retarget.collision.world import WorldPool
 from retarget.config import PlannerConfig
-from retarget.ik import CollisionAwareIk
+from retarget.ik import CollisionAwareIk, IkResult
 from retarget.route import Router, resample_path
 from retarget.se3 import pose_error, poses_to_matrices
 from retarget.timing import uniform_dt
@@ -31,6 +31,7 @@ SEAT_MAX_ORIENTATION_ERROR_RAD = 0.2
 SINGLE_STAGE_SPEED_MPS = 0.2  # nominal TCP speed used to size a single-stage trajectory
 APPROACH_M = 0.08  # goal-only routes end with a straight approach of this length
 APPROACH_SLACK_M = 0.002
+MAX_ROUTED_SEATS = 3  # RRT-Connect tries this many distinct seats before giving up
 
 
 class MotionPlanner:
@@ -176,29 +177,41 @@ class MotionPlanner:
             Q0 = Q_sweep
         else:
             with _timed(times, "route_rrt"):
-                approach = None
-                for candidate in seats:  # prefer a seat with a free straight approach
-                    if candidate.position_error_m > seat.position_error_m + 1e-3:
-                        break
-                    approach = self._approach(candidate.q, T_goal, final)
-                    if approach is not None:
-                        seat = candidate
-                        break
-                goal_q = approach[0] if approach is not None else seat.q
-                path = self.router.rrt_connect(q0, goal_q, final, seed=request.seed)
-                if path is not None and approach is not None:
-                    path = np.concatenate([path, approach[1:]])
+                path, tried = self._route_to_seats(q0, seats, T_goal, final, request.seed)
             if path is None:
                 raise PlanningFailed(
                     "route",
-                    f"RRT-Connect found no collision-free path in "
-                    f"{self.config.route.time_budget_s:.2f} s",
+                    f"RRT-Connect found no collision-free path to any of {tried} seat(s) in "
+                    f"{self.config.route.time_budget_s:.2f} s each",
                     times,
                 )
             Q0 = resample_path(path, T)
         tc = self.config.timing
         dt = 1.3 * uniform_dt(Q0, tc.velocity_scale, tc.acceleration_scale)
         return Q0, max(dt, 2.0 / (T - 1))
+
+    def _route_to_seats(
+        self,
+        q0: NDArray[np.float64],
+        seats: list[IkResult],
+        T_goal: NDArray[np.float64],
+        clear: Clearances,
+        seed: int,
+    ) -> tuple[NDArray[np.float64] | None, int]:
+        """RRT-Connect to the best seats in turn (closest to the start first), each ending in
+        a straight approach when one is free. Returns the path and how many seats were tried."""
+        best = seats[0].position_error_m
+        good = [s for s in seats if s.position_error_m <= best + 1e-3]
+        good.sort(key=lambda s: float(np.abs(s.q - q0).sum()))
+        tried = 0
+        for seat in good[:MAX_ROUTED_SEATS]:
+            tried += 1
+            approach = self._approach(seat.q, T_goal, clear)
+            goal_q = approach[0] if approach is not None else seat.q
+            path = self.router.rrt_connect(q0, goal_q, clear, seed=seed)
+            if path is not None:
+                return (path if approach is None else np.concatenate([path, approach[1:]])), tried
+        return None, tried
 
     def _approach(
         self, q_seat: NDArray[np.float64], T_goal: NDArray[np.float64], clear: Clearances

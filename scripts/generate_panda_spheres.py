@@ -20,12 +20,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from demobridge_env.robot.panda import SPHERE_BODY_NAMES, SPHERES_FORMAT_VERSION, load_panda_model
-from demobridge_env.robot.panda_constants import SPHERES_YAML
+from demobridge_env.robot.panda_constants import FINGER_BODY_NAMES, SPHERES_YAML
 
 COLLISION_GROUP = 3
 INFLATE_M = 0.002
 SLACK_M = 0.004
 DECIMALS = 4  # 0.1 mm; radii are rounded up, so rounding never shrinks a sphere
+PAD_CELLS = (2, 1, 2)  # finger pad boxes: x, y, z cells
+FINGER_CELLS = (1, 1, 2)  # the rest of each finger
 
 
 def _segment_spheres(
@@ -44,6 +46,22 @@ def _segment_spheres(
     return [(center + t * axis, radius) for t in offsets]
 
 
+def _enclosing_grid(
+    center: NDArray[np.float64],
+    R_body_geom: NDArray[np.float64],
+    size: NDArray[np.float64],
+    cells: tuple[int, int, int],
+) -> list[tuple[NDArray[np.float64], float]]:
+    """One sphere per grid cell of a box, each enclosing its whole cell (corners included)."""
+    half = size / np.array(cells)
+    radius = float(np.linalg.norm(half)) + INFLATE_M
+    spheres = []
+    for idx in np.ndindex(*cells):
+        local = -size + half * (2 * np.array(idx) + 1)
+        spheres.append((center + R_body_geom @ local, radius))
+    return spheres
+
+
 def geom_spheres(model: mujoco.MjModel, geom_id: int) -> list[tuple[NDArray[np.float64], float]]:
     """Spheres covering one capsule or box geom, in its body's frame."""
     mat = np.zeros(9)
@@ -52,6 +70,11 @@ def geom_spheres(model: mujoco.MjModel, geom_id: int) -> list[tuple[NDArray[np.f
     center = model.geom_pos[geom_id]
     size = model.geom_size[geom_id]
     kind = model.geom_type[geom_id]
+    if model.body(model.geom_bodyid[geom_id]).name in FINGER_BODY_NAMES:
+        # Fingers reach around grasp objects with ~10 mm to spare: enclose them fully, the
+        # pads on a finer grid, so the planner never under-estimates how close they come.
+        cells = PAD_CELLS if "pad" in model.geom(geom_id).name else FINGER_CELLS
+        return _enclosing_grid(center, R_body_geom, size, cells)
     if kind == mujoco.mjtGeom.mjGEOM_CAPSULE:
         # The hemispherical caps lie inside the end spheres, so no inset.
         return _segment_spheres(center, R_body_geom[:, 2], size[1], size[0], 0.0)

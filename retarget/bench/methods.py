@@ -19,12 +19,11 @@ import numpy as np
 from demobridge_env.errors import DemoBridgeError
 from demobridge_env.pose import Pose
 from retarget.bench.scenes import BenchScene
-from retarget.collision.distance import Clearances
+from retarget.ik import IGNORE_SCENE
 from retarget.planner import MotionPlanner
 from retarget.timing import uniform_dt
 from retarget.types import Plan, PlanRequest
 
-NO_COLLISION = Clearances(-10.0, -10.0, -10.0)  # IK that ignores the scene, for baselines
 SEGMENTS = 4  # coarse reference waypoints chained by trajopt-seg
 
 
@@ -61,7 +60,7 @@ class SingleStage:
 
 def _straight_refine(planner: MotionPlanner, request: PlanRequest) -> Plan:
     """Trajectory optimisation seeded by a straight joint line to a plain IK goal."""
-    q_goal = planner.ik.solve(request.q_start, request.goal.as_matrix(), NO_COLLISION).q
+    q_goal = planner.ik.solve(request.q_start, request.goal.as_matrix(), IGNORE_SCENE).q
     T = planner.config.knots
     seed = np.linspace(request.q_start, q_goal, T)
     dt = max(1.3 * uniform_dt(seed, 0.6, 0.6), 2.0 / (T - 1))

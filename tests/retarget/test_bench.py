@@ -145,3 +145,22 @@ def test_cli_smoke_run_writes_json_table_and_plot(tmp_path: Path) -> None:
         check=True,
     ).stdout
     assert "Goal only" in table and "multi" in table and "End. err." in table
+
+
+def test_bench_scene_saves_as_scene_spec_and_reopens_as_env(tmp_path: Path) -> None:
+    import gymnasium as gym
+
+    import demobridge_env  # noqa: F401
+    from demobridge_env.scene.loader import save_scene
+    from retarget.bench.env import scene_spec
+
+    scene = GENERATOR.generate(11, 0, "base")
+    path = tmp_path / "bench.yaml"
+    save_scene(scene_spec(scene), path)
+    reopened = gym.make("demobridge/Scene-v0", scene=path).unwrapped
+    direct = gym.make("demobridge/PlannerBench-v0", split="base", seed=11, index=0).unwrapped
+    a, _ = reopened.reset(seed=0)
+    b, _ = direct.reset(seed=0)
+    np.testing.assert_allclose(a["agent_pos"], b["agent_pos"], atol=1e-6)  # the witness start
+    np.testing.assert_allclose(a["environment_state"], b["environment_state"], atol=1e-6)
+    np.testing.assert_allclose(b["agent_pos"][:7], scene.q_start, atol=2e-3)
