@@ -31,6 +31,7 @@ SEAT_MAX_ORIENTATION_ERROR_RAD = 0.2
 SINGLE_STAGE_SPEED_MPS = 0.2  # nominal TCP speed used to size a single-stage trajectory
 APPROACH_M = 0.08  # goal-only routes end with a straight approach of this length
 APPROACH_SLACK_M = 0.002
+SWEEP_GOAL_TOLERANCE_M = 0.01  # a reference sweep ending farther than this gets an RRT tail
 MAX_ROUTED_SEATS = 3  # RRT-Connect tries this many distinct seats before giving up
 
 
@@ -154,7 +155,7 @@ class MotionPlanner:
             seeds = [q0] if Q_sweep is None else [Q_sweep[-1], q0]
             seeds.append(pc.Q_HOME)
             seeds += list(rng.uniform(pc.Q_MIN, pc.Q_MAX, (self.config.seat_ik.random_seeds, 7)))
-            seats = self.ik.seat_candidates(T_goal, seeds, final, stop_at_first=Q_sweep is not None)
+            seats = self.ik.seat_candidates(T_goal, seeds, final)
         seat = seats[0] if seats else None
         if seat is None:
             raise PlanningFailed(
@@ -175,6 +176,14 @@ class MotionPlanner:
             )
         if Q_sweep is not None:
             Q0 = Q_sweep
+            T_end, _ = self.robot.tcp(Q_sweep[-1:])
+            if np.linalg.norm(T_end[0, :3, 3] - T_goal[:3, 3]) > SWEEP_GOAL_TOLERANCE_M:
+                # The sweep stalled short of the goal (an obstacle across the demonstrated
+                # path): finish the route from where it stopped with RRT-Connect to a seat.
+                with _timed(times, "route_rrt"):
+                    tail, _ = self._route_to_seats(Q_sweep[-1], seats, T_goal, final, request.seed)
+                if tail is not None:
+                    Q0 = resample_path(np.concatenate([Q_sweep, tail[1:]]), T)
         else:
             with _timed(times, "route_rrt"):
                 path, tried = self._route_to_seats(q0, seats, T_goal, final, request.seed)
