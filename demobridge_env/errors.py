@@ -19,6 +19,16 @@ class InvalidSceneError(DemoBridgeError):
         super().__init__(f"invalid scene spec {source}: {len(self.problems)} problem(s)\n{lines}")
 
 
+class InvalidDemoError(DemoBridgeError):
+    """A demonstration (file or in-memory) failed validation. Lists every problem found."""
+
+    def __init__(self, source: str, problems: Sequence[str]) -> None:
+        self.source = source
+        self.problems = tuple(problems)
+        lines = "\n".join(f"  - {p}" for p in self.problems)
+        super().__init__(f"invalid demo {source}: {len(self.problems)} problem(s)\n{lines}")
+
+
 class MeshLoadError(DemoBridgeError):
     """A mesh file is missing, unreadable, or degenerate."""
 
