@@ -1,0 +1,113 @@
+"""The demonstration as phases: rest, grasp, transport, release (one cycle per hold)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.ndimage import median_filter
+
+from demobridge_env.demo import Demo
+from demobridge_env.errors import DemoBridgeError
+from retarget.events.contact import STILL_WINDOW, ContactConfig, Hold, find_holds, palm_centres
+from retarget.events.filtering import FilterConfig, filter_demo
+from retarget.events.skeleton import repair_skeleton
+
+PhaseKind = Literal["rest", "grasp", "transport", "release"]
+REACH_MPS = 0.08  # the reach starts when the hand moves faster than this ...
+REACH_FRAMES = 5  # ... for this many frames in a row
+
+
+def _motion_onset(speed: NDArray[np.float64], start: int, stop: int) -> int:
+    """First frame in [start, stop) that begins REACH_FRAMES frames of sustained motion."""
+    fast = speed[start:stop] > REACH_MPS
+    for i in range(len(fast) - REACH_FRAMES + 1):
+        if fast[i : i + REACH_FRAMES].all():
+            return start + i
+    return stop
+
+
+@dataclass(frozen=True)
+class Phase:
+    kind: PhaseKind
+    start_frame: int
+    end_frame: int  # inclusive
+    object_name: str | None
+    T_world_hand_at_contact: NDArray[np.float64] | None  # (7,) for grasp and transport
+    reference: NDArray[np.float64]  # (N, 7) wrist poses over the phase
+
+
+@dataclass(frozen=True)
+class Events:
+    phases: tuple[Phase, ...]
+    holds: tuple[Hold, ...]
+    cleaned: Demo  # the filtered, skeleton-repaired demonstration the events were read from
+
+
+def extract_events(
+    demo: Demo,
+    filter_config: FilterConfig | None = None,
+    contact_config: ContactConfig | None = None,
+) -> Events:
+    """Phases of ``demo``. Raises ``DemoBridgeError`` when no object is ever grasped."""
+    cleaned = filter_demo(demo, filter_config)
+    keypoints, _ = repair_skeleton(cleaned.hand_keypoints)
+    cleaned = Demo(
+        t=cleaned.t,
+        hand_keypoints=keypoints,
+        wrist_pose=cleaned.wrist_pose,
+        object_poses=cleaned.object_poses,
+        hand_valid=cleaned.hand_valid,
+        object_valid=cleaned.object_valid,
+        T_world_camera=cleaned.T_world_camera,
+        source=cleaned.source,
+        fps=cleaned.fps,
+    )
+    holds = find_holds(
+        cleaned.t, keypoints, cleaned.wrist_pose, cleaned.object_poses, contact_config
+    )
+    if not holds:
+        raise DemoBridgeError(
+            f"no grasp found in demo {demo.source!r}: no object moves together with the hand "
+            f"(objects: {', '.join(demo.object_poses) or '(none)'})"
+        )
+    speed = np.linalg.norm(np.gradient(palm_centres(keypoints), cleaned.t, axis=0), axis=1)
+    speed = median_filter(speed, size=STILL_WINDOW, mode="nearest")
+    phases: list[Phase] = []
+    cursor = 0
+    wrist = cleaned.wrist_pose
+    for hold in holds:
+        reach_start = _motion_onset(speed, cursor, hold.grasp_frame)
+        if reach_start > cursor:
+            phases.append(
+                Phase("rest", cursor, reach_start - 1, None, None, wrist[cursor:reach_start])
+            )
+        phases.append(
+            Phase(
+                "grasp",
+                reach_start,
+                hold.grasp_frame,
+                hold.object_name,
+                hold.T_world_hand_at_grasp,
+                wrist[reach_start : hold.grasp_frame + 1],
+            )
+        )
+        phases.append(
+            Phase(
+                "transport",
+                hold.grasp_frame,
+                hold.release_frame,
+                hold.object_name,
+                hold.T_world_hand_at_grasp,
+                wrist[hold.grasp_frame : hold.release_frame + 1],
+            )
+        )
+        cursor = hold.release_frame + 1
+    end = len(cleaned.t) - 1
+    if cursor <= end:
+        phases.append(
+            Phase("release", cursor - 1, end, holds[-1].object_name, None, wrist[cursor - 1 :])
+        )
+    return Events(tuple(phases), tuple(holds), cleaned)
