@@ -1,0 +1,1 @@
+"""Synthetic human hand demonstrations for the DemoBridge tasks: hand model, motion, noise."""
