@@ -2,7 +2,8 @@
 
 Frames are world frame, metres, seconds; quaternions are (w, x, y, z). Hand keypoints follow
 MediaPipe's 21-joint order (0 wrist, 1-4 thumb, 5-8 index, 9-12 middle, 13-16 ring,
-17-20 little). Tracking gaps are marked by the validity masks, never by NaNs. The on-disk
+17-20 little). Tracking gaps are marked by the validity masks; values in masked-out frames
+mean nothing (they may be NaN) and loaders replace them with neutral ones. The on-disk
 format (``format_version`` 1), its loader and ``validate_demo`` live in
 ``demobridge_env.demo_io``; importers for other tools' tracks in ``demobridge_env.demo_import``.
 """
