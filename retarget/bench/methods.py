@@ -106,10 +106,7 @@ class TrajoptSegmented:
             dts.append(plan.dt)
             stage += plan.total_time_s
             q = plan.q[-1]
-        last_plan = plan
-        return replace(
-            last_plan, q=np.concatenate(pieces), dt=max(dts), stage_times_s={"refine": stage}
-        )
+        return replace(plan, q=np.concatenate(pieces), dt=max(dts), stage_times_s={"refine": stage})
 
 
 METHODS: dict[str, type] = {

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Literal
 
 import numpy as np
@@ -54,17 +54,7 @@ def extract_events(
     """Phases of ``demo``. Raises ``DemoBridgeError`` when no object is ever grasped."""
     cleaned = filter_demo(demo, filter_config)
     keypoints, _ = repair_skeleton(cleaned.hand_keypoints)
-    cleaned = Demo(
-        t=cleaned.t,
-        hand_keypoints=keypoints,
-        wrist_pose=cleaned.wrist_pose,
-        object_poses=cleaned.object_poses,
-        hand_valid=cleaned.hand_valid,
-        object_valid=cleaned.object_valid,
-        T_world_camera=cleaned.T_world_camera,
-        source=cleaned.source,
-        fps=cleaned.fps,
-    )
+    cleaned = replace(cleaned, hand_keypoints=keypoints)
     holds = find_holds(
         cleaned.t, keypoints, cleaned.wrist_pose, cleaned.object_poses, contact_config
     )
