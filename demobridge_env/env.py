@@ -262,6 +262,10 @@ class DemoBridgeEnv(gym.Env[dict[str, Any], NDArray[np.float32]]):
     def close(self) -> None:
         self._renderer.close()
 
+    def observe(self) -> dict[str, Any]:
+        """The current observation (as ``reset``/``step`` return it), e.g. after ``set_state``."""
+        return self._observation()
+
     def robot_q(self) -> NDArray[np.float64]:
         """The arm's 7 joint angles (rad), full precision."""
         return self.data.qpos[self._arm_qpos].copy()
