@@ -191,7 +191,7 @@ class RolloutRecorder:
             raise ValueError(f"mark must be in [0, {len(self._actions)}], got {mark}")
         for items in (self._actions, self._rewards, self._successes, self._phase):
             del items[mark:]
-        for items in (self._physics, self._agent, self._env_state):  # type: ignore[assignment]
+        for items in (self._physics, self._agent, self._env_state):
             del items[mark + 1 :]
 
     def build(self, *, validated: bool, provenance: dict[str, Any] | None = None) -> Rollout:
@@ -255,7 +255,7 @@ def save_rollout(rollout: Rollout, run_dir: str | Path) -> Path:
     fd, tmp = tempfile.mkstemp(dir=run_dir, prefix=".rollout-", suffix=".npz")
     try:
         with os.fdopen(fd, "wb") as f:
-            np.savez_compressed(f, header=np.array(json.dumps(header)), **arrays)
+            np.savez_compressed(f, header=np.array(json.dumps(header)), **arrays)  # type: ignore[arg-type]
         os.replace(tmp, target)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
