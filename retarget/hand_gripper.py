@@ -156,9 +156,8 @@ def hand_to_gripper(keypoints: ArrayLike, config: HandGripperConfig | None = Non
 
     palm_center = kp[:, PALM_KEYPOINTS].mean(axis=1)
     sign = 1.0 if cfg.handedness == "right" else -1.0
-    palm_normal, _ = _unit(
-        sign * np.cross(kp[:, INDEX_MCP] - kp[:, WRIST], kp[:, PINKY_MCP] - kp[:, WRIST])
-    )
+    normal = np.cross(kp[:, INDEX_MCP] - kp[:, WRIST], kp[:, PINKY_MCP] - kp[:, WRIST])
+    palm_normal, _ = _unit(sign * np.asarray(normal, dtype=np.float64))
     lateral, _ = _unit(kp[:, PINKY_MCP] - kp[:, INDEX_MCP])
     grasp_point = 0.5 * (kp[:, THUMB_TIP] + kp[:, INDEX_TIP])
 
