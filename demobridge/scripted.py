@@ -115,24 +115,11 @@ class ScriptedController:
             start = T_current
             for k in range(1, n_steps + 1):
                 if wp.T_world_tcp is not None:
-                    T_target = interpolate(start, wp.T_world_tcp, float(min_jerk(k / n_steps)))
+                    T_target = start.interpolate(wp.T_world_tcp, float(min_jerk(k / n_steps)))
                     q = self.ik.solve(T_target, q)
                 yield np.append(q, wp.gripper).astype(np.float32)
             if wp.T_world_tcp is not None:
                 T_current = wp.T_world_tcp
-
-
-def interpolate(a: Pose, b: Pose, s: float) -> Pose:
-    """Linear in position, spherical-linear in rotation."""
-    qa, qb = a.quat_wxyz, b.quat_wxyz
-    if qa @ qb < 0:
-        qb = -qb
-    angle = np.arccos(np.clip(qa @ qb, -1.0, 1.0))
-    if angle < 1e-9:
-        quat = qa
-    else:
-        quat = (np.sin((1 - s) * angle) * qa + np.sin(s * angle) * qb) / np.sin(angle)
-    return Pose(a.position + s * (b.position - a.position), quat)
 
 
 def pick_and_place(

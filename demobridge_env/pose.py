@@ -77,6 +77,18 @@ class Pose:
         R_T = self.rotation_matrix().T
         return Pose(-R_T @ self.position, quat)
 
+    def interpolate(self, other: Pose, s: float) -> Pose:
+        """Linear in position, spherical-linear in rotation; ``s = 0`` is self, 1 is other."""
+        qa, qb = self.quat_wxyz, other.quat_wxyz
+        if qa @ qb < 0:
+            qb = -qb
+        angle = float(np.arccos(np.clip(qa @ qb, -1.0, 1.0)))
+        if angle < 1e-9:
+            quat = qa.copy()
+        else:
+            quat = (np.sin((1 - s) * angle) * qa + np.sin(s * angle) * qb) / np.sin(angle)
+        return Pose(self.position + s * (other.position - self.position), quat)
+
     def transform_points(self, points: ArrayLike) -> NDArray[np.float64]:
         """Map ``(N, 3)`` points from this pose's child frame to its parent frame."""
         pts = np.asarray(points, dtype=np.float64)

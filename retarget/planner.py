@@ -134,6 +134,51 @@ class MotionPlanner:
             result = self.trajopt.optimize(Q_seed, targets, clear, dt)
         return self._finish(request, result.q, result.iterations, clear, times)
 
+    def straight(
+        self,
+        request: PlanRequest,
+        ignore: tuple[str, ...] = (),
+        steps: int = 16,
+        max_error_m: float = 0.005,
+    ) -> Plan:
+        """A straight TCP move to ``request.goal`` (approach, lift, place, retreat).
+
+        Collision-aware IK along the line, warm-started point to point. The objects named in
+        ``ignore`` are left out (the one being grasped, or the support being placed on); the
+        table stand-off is kept unless ``"table"`` is in ``ignore``. Raises
+        ``PlanningFailed('straight')`` when the line ends off the goal or collides.
+        """
+        times: dict[str, float] = {}
+        self._configure(request)
+        for name in ignore:
+            if name != TABLE:
+                self.world.set_active(name, False)
+        cfg = self.config
+        clear = Clearances(
+            obstacle_m=0.0,
+            table_m=-1.0 if TABLE in ignore else 0.0,
+            self_m=cfg.self_clearance_m,
+        )
+        with _timed(times, "straight"):
+            T_start, _ = self.robot.tcp(request.q_start[None])
+            start = Pose.from_matrix(T_start[0])
+            path = [request.q_start]
+            q = request.q_start
+            for s in np.linspace(0.0, 1.0, steps + 1)[1:]:
+                q = self.ik.solve(q, start.interpolate(request.goal, s).as_matrix(), clear).q
+                path.append(q)
+        Q = np.array(path)
+        plan = self._finish(request, Q, steps, clear, times)
+        worst = float(self.collision.clearance(Q, clear).min())
+        if plan.endpoint_position_error_m > max_error_m or worst < -APPROACH_SLACK_M:
+            raise PlanningFailed(
+                "straight",
+                f"the straight move ends {plan.endpoint_position_error_m * 1e3:.1f} mm off the "
+                f"goal with clearance {worst * 1e3:.1f} mm",
+                times,
+            )
+        return plan
+
     def _global_stage(
         self,
         request: PlanRequest,

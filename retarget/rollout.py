@@ -92,8 +92,8 @@ class Rollout:
 
     @property
     def success(self) -> bool:
-        """Whether the task's success held at the last step."""
-        return bool(len(self.successes) and self.successes[-1])
+        """Whether the task's success held at some step (the env would have terminated)."""
+        return bool(self.successes.any())
 
     def state(self, i: int) -> EnvState:
         """The physics after step ``i`` (``i = 0``: after reset), for ``env.set_state``.
@@ -182,6 +182,9 @@ class RolloutRecorder:
         self.last_info = info
         return info
 
+    def any_success(self) -> bool:
+        return any(self._successes)
+
     def mark(self) -> int:
         return len(self._actions)
 
@@ -193,6 +196,20 @@ class RolloutRecorder:
             del items[mark:]
         for items in (self._physics, self._agent, self._env_state):
             del items[mark + 1 :]
+
+    def _object_rows(self, name: str, since: int) -> NDArray[np.float64]:
+        names = [o.name for o in self.env.compiled.spec.objects]
+        if name not in names:
+            raise DemoBridgeError(f"no object {name!r} in the scene; objects: {names}")
+        k = names.index(name)
+        return np.array(self._env_state[since:])[:, 7 * k : 7 * k + 7]
+
+    def object_positions(self, name: str, since: int = 0) -> NDArray[np.float64]:
+        """The object's positions ``(M, 3)`` from step ``since`` (a ``mark``) on."""
+        return self._object_rows(name, since)[:, :3]
+
+    def object_quats(self, name: str, since: int = 0) -> NDArray[np.float64]:
+        return self._object_rows(name, since)[:, 3:]
 
     def build(self, *, validated: bool, provenance: dict[str, Any] | None = None) -> Rollout:
         compiled = self.env.compiled

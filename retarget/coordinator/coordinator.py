@@ -1,0 +1,475 @@
+"""The sim-in-the-loop coordinator: demonstration in, validated rollout out.
+
+For each hold of the demonstration it runs three phases, each planned, executed in the env,
+settled and checked, then committed or rolled back with ``env.get_state``/``env.set_state``:
+
+- **grasp**: route to a pre-grasp pose of a ranked grasp candidate (following the
+  demonstrated reach), approach straight, close, lift. Checks: the approach reached the
+  grasp pose without pushing the object, the object rose with the gripper, and the other
+  objects stayed put.
+- **transport**: carry the object along the demonstrated object path to above the place
+  pose. Checks: still held, the executed path followed the demonstration (and its peak tilt,
+  for a pour), the object is at its pre-place pose, the others stayed put.
+- **release**: lower, open, retreat, wait. Check: the task's success predicate holds.
+
+A failed phase rolls back and the search tries the next option of that phase: first the
+next grasp candidate, then routes that ignore the demonstrated path, then looser tracking
+(the object placed at other headings). When a phase runs out of options the search
+backtracks into the previous phase's next option. Every attempt counts against
+``retries.max_attempts``, so a demonstration that cannot be reproduced ends in a report,
+never in a hang.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from demobridge_env.demo import Demo
+from demobridge_env.demo_io import check_objects, validate_demo
+from demobridge_env.env import DemoBridgeEnv
+from demobridge_env.errors import DemoBridgeError
+from demobridge_env.pose import Pose
+from demobridge_env.robot import panda_constants as pc
+from retarget.config import PlannerConfig
+from retarget.coordinator.checks import moved_objects, path_deviation_m, peak_tilt_rad
+from retarget.coordinator.config import CoordinatorConfig
+from retarget.coordinator.demo_targets import DemoTargets, HoldTargets, demo_targets, robust_pose
+from retarget.coordinator.execute import GRIPPER_CLOSED, GRIPPER_OPEN, Executor
+from retarget.coordinator.paths import compose_path, thin, warp_path
+from retarget.coordinator.report import Attempt, RetargetReport
+from retarget.events.phases import extract_events
+from retarget.grasps import GraspCandidate, grasp_candidates
+from retarget.planner import MotionPlanner
+from retarget.rollout import Rollout, RolloutRecorder
+from retarget.scene_world import build_world
+from retarget.types import TABLE, Attachment, Plan, PlanningFailed, PlanRequest
+
+UP = np.array([0.0, 0.0, 1.0])
+
+
+class PhaseFailed(DemoBridgeError):
+    """An attempt's check failed; ``stage`` is the furthest stage it passed."""
+
+    def __init__(self, reason: str, stage: str | None = None) -> None:
+        super().__init__(reason)
+        self.reason = reason
+        self.stage = stage
+
+
+@dataclass(frozen=True)
+class RetargetResult:
+    rollout: Rollout
+    report: RetargetReport
+    plans: dict[str, Plan]  # the committed plans, by phase
+
+
+@dataclass(frozen=True)
+class _Option:
+    label: str
+    candidate: GraspCandidate | None = None
+    follow_demo: bool = True
+    yaw_deg: float = 0.0
+
+
+class _AttemptBudgetExhausted(DemoBridgeError):
+    pass
+
+
+class Coordinator:
+    """Retargets demonstrations in one env; build it once per scene and reuse it."""
+
+    def __init__(
+        self,
+        env: DemoBridgeEnv,
+        env_id: str,
+        *,
+        env_kwargs: dict[str, Any] | None = None,
+        config: CoordinatorConfig | None = None,
+        planner_config: PlannerConfig | None = None,
+        seed: int = 0,
+    ) -> None:
+        self.env = env
+        self.env_id = env_id
+        self.env_kwargs = dict(env_kwargs or {})
+        self.config = config or CoordinatorConfig.load()
+        self.planner_config = planner_config or PlannerConfig.load()
+        self.seed = seed
+        self.compiled = env.compiled
+        self.graspable = tuple(o.name for o in self.compiled.spec.objects if o.graspable)
+        self._specs = {o.name: o for o in self.compiled.spec.objects}
+        self._planner: MotionPlanner | None = None
+
+    # ------------------------------------------------------------------ entry point
+    def run(self, demo: Demo, progress: Callable[[str], None] | None = None) -> RetargetResult:
+        """Retarget ``demo``; raises ``InvalidDemoError`` / ``DemoBridgeError`` on bad input,
+        and otherwise returns a result whose report says how far it got and why."""
+        start = time.perf_counter()
+        validate_demo(demo)
+        check_objects(demo, [o.name for o in self.compiled.spec.objects])
+        t0 = time.perf_counter()
+        events = extract_events(demo)
+        targets = demo_targets(events, self.graspable)
+        t_events = time.perf_counter() - t0
+        report = RetargetReport(
+            task=self.env.task_spec.info.name, env_id=self.env_id, demo_source=demo.source
+        )
+        report.events = {
+            "holds": [
+                {"object": h.object_name, "grasp_frame": h.grasp_frame,
+                 "release_frame": h.release_frame}
+                for h in targets.holds
+            ]
+        }  # fmt: skip
+        options = {
+            "q": pc.Q_HOME.tolist(),
+            "object_poses": {
+                n: p.as_array().tolist() for n, p in targets.initial_object_poses.items()
+            },
+        }
+        self.env.reset(seed=self.seed, options=options)
+        recorder = RolloutRecorder(
+            self.env,
+            self.env_id,
+            env_kwargs=self.env_kwargs,
+            reset_seed=self.seed,
+            reset_options=options,
+        )
+        poses = {n: self.env.view.object_pose(n) for n in self.graspable}
+        world = build_world(self.compiled, poses)
+        self._planner = MotionPlanner(
+            world, self.compiled.spec.robot.T_world_base, self.planner_config
+        )
+        self._exec = Executor(recorder, self.config.motion)
+        self._report = report
+        self._plans: dict[str, Plan] = {}
+        self._progress = progress
+        self._plan_time = 0.0
+        t0 = time.perf_counter()
+        try:
+            report.success = self._search(list(self._phases(targets)), 0)
+            if not report.success and report.failure is None:
+                report.failure = "every option of every phase failed (see the attempts)"
+        except _AttemptBudgetExhausted as exc:
+            report.success = False
+            report.failure = str(exc)
+        report.times_s = {
+            "events": t_events,
+            "search": time.perf_counter() - t0,
+            "planning": self._plan_time,
+            "total": time.perf_counter() - start,
+        }
+        report.committed_steps = len(recorder)
+        rollout = recorder.build(
+            validated=report.success,
+            provenance={
+                "demo_source": demo.source,
+                "seed": self.seed,
+                "planner_config": _as_dict(self.planner_config),
+                "coordinator_config": _as_dict(self.config),
+            },
+        )
+        return RetargetResult(rollout, report, dict(self._plans))
+
+    # ------------------------------------------------------------------ search
+    def _phases(self, targets: DemoTargets) -> Iterator[tuple[str, HoldTargets]]:
+        for hold in targets.holds:
+            for phase in ("grasp", "transport", "release"):
+                yield phase, hold
+
+    def _search(self, phases: list[tuple[str, HoldTargets]], i: int) -> bool:
+        if i == len(phases):
+            return True
+        phase, hold = phases[i]
+        name = f"{phase} {hold.object_name}"
+        for option in self._options(phase, hold):
+            cp = self._exec.checkpoint()
+            attempt = self._attempt(name, option.label)
+            mark = len(self._exec.recorder)
+            try:
+                getattr(self, f"_{phase}")(hold, option, attempt)
+            except PlanningFailed as exc:
+                attempt.outcome, attempt.reason = "plan_failed", str(exc)
+            except PhaseFailed as exc:
+                attempt.outcome, attempt.reason = "check_failed", exc.reason
+                attempt.stage = exc.stage or attempt.stage
+            else:
+                attempt.outcome = "committed"
+                attempt.steps = len(self._exec.recorder) - mark
+                if self._search(phases, i + 1):
+                    return True
+                attempt.outcome = "backtracked"
+                attempt.reason = f"no way to finish the later phases from this {phase}"
+            attempt.steps = attempt.steps or len(self._exec.recorder) - mark
+            self._exec.restore(cp)
+        if self._report.failure is None:
+            self._report.failure = f"{name}: every option failed"
+        return False
+
+    def _attempt(self, phase: str, label: str) -> Attempt:
+        report = self._report
+        if len(report.attempts) >= self.config.retries.max_attempts:
+            raise _AttemptBudgetExhausted(
+                f"gave up after {len(report.attempts)} attempts (retries.max_attempts)"
+            )
+        attempt = Attempt(phase, len(report.attempts) + 1, label, "plan_failed")
+        report.attempts.append(attempt)
+        if self._progress is not None:
+            self._progress(f"{phase}: {label}")
+        return attempt
+
+    def _options(self, phase: str, hold: HoldTargets) -> Iterator[_Option]:
+        retries = self.config.retries
+        if phase == "grasp":
+            cands = self._candidates(hold)
+            n = len(cands)
+            for k, c in enumerate(cands):
+                yield _Option(f"candidate {k + 1} of {n}, demonstrated path", c)
+            for k, c in enumerate(cands[: retries.goal_only_candidates]):
+                yield _Option(f"candidate {k + 1} of {n}, goal only", c, follow_demo=False)
+        elif phase == "transport":
+            yield _Option("demonstrated path")
+            for yaw in retries.place_yaw_offsets_deg:
+                yield _Option(f"goal only, heading {yaw:+.0f} deg", follow_demo=False, yaw_deg=yaw)
+        else:
+            yield _Option("lower, open, retreat")
+
+    def _candidates(self, hold: HoldTargets) -> list[GraspCandidate]:
+        view = self.env.view
+        t0 = time.perf_counter()
+        cands = grasp_candidates(
+            self._specs[hold.object_name],
+            view.object_pose(hold.object_name),
+            hold.T_world_tcp_at_contact,
+            table_z=self.compiled.spec.table.height_m,
+            seed=self.seed,
+            max_candidates=self.config.retries.grasp_candidates,
+        )
+        self._report.times_s["grasps"] = time.perf_counter() - t0
+        return cands
+
+    # ------------------------------------------------------------------ planning helpers
+    @property
+    def planner(self) -> MotionPlanner:
+        if self._planner is None:
+            raise DemoBridgeError("the coordinator's planner is built by run()")
+        return self._planner
+
+    def _sync_world(self) -> None:
+        for name in self.graspable:
+            self.planner.world.move_object(name, self.env.view.object_pose(name))
+
+    def _plan(self, request: PlanRequest, attempt: Attempt) -> Plan:
+        t0 = time.perf_counter()
+        try:
+            return self.planner.plan(request)
+        finally:
+            dt = time.perf_counter() - t0
+            attempt.plan_time_s += dt
+            self._plan_time += dt
+
+    def _straight(
+        self, goal: Pose, attempt: Attempt, attach: Attachment | None, ignore: tuple[str, ...]
+    ) -> Plan:
+        t0 = time.perf_counter()
+        try:
+            request = PlanRequest(self.env.robot_q(), goal, attach=attach, seed=self.seed)
+            return self.planner.straight(request, ignore=ignore)
+        finally:
+            dt = time.perf_counter() - t0
+            attempt.plan_time_s += dt
+            self._plan_time += dt
+
+    def _move_straight(
+        self,
+        goal: Pose,
+        phase: str,
+        attempt: Attempt,
+        attach: Attachment | None = None,
+        ignore: tuple[str, ...] = (),
+    ) -> None:
+        plan = self._straight(goal, attempt, attach, ignore)
+        length = float(np.linalg.norm(goal.position - self.env.view.tcp_pose().position))
+        self._exec.follow(plan, phase, length / self.config.motion.straight_speed_mps)
+
+    def _others_still(self, before: dict[str, np.ndarray], held: str, stage: str | None) -> None:
+        moved = moved_objects(self.env.view, before, self.config.checks.neighbour_moved_m, held)
+        if moved:
+            raise PhaseFailed(f"disturbed {moved}", stage)
+
+    def _positions(self) -> dict[str, np.ndarray]:
+        return {n: self.env.view.object_position(n) for n in self.graspable}
+
+    # ------------------------------------------------------------------ phases
+    def _grasp(self, hold: HoldTargets, option: _Option, attempt: Attempt) -> None:
+        cfg, checks = self.config.motion, self.config.checks
+        view, obj = self.env.view, hold.object_name
+        cand = option.candidate
+        if cand is None:
+            raise DemoBridgeError("a grasp option needs a candidate")
+        before = self._positions()
+        self._sync_world()
+        T_world_grasp = view.object_pose(obj) @ cand.T_object_tcp
+        approach = T_world_grasp.rotation_matrix()[:, 2]
+        T_pregrasp = Pose(
+            T_world_grasp.position - cfg.pregrasp_m * approach, T_world_grasp.quat_wxyz
+        )
+        reference = None
+        if option.follow_demo and len(hold.tcp_reach_path) >= 2:
+            reference = thin(warp_path(hold.tcp_reach_path, view.tcp_pose(), T_pregrasp))
+        request = PlanRequest(self.env.robot_q(), T_pregrasp, reference=reference, seed=self.seed)
+        plan = self._plan(request, attempt)
+        self._exec.set_gripper(
+            GRIPPER_OPEN, 0.0 if self._exec.gripper == GRIPPER_OPEN else cfg.open_s, "grasp"
+        )
+        self._exec.follow(plan, "grasp")
+        self._move_straight(T_world_grasp, "grasp", attempt, ignore=(obj,))
+        tcp_error = float(np.linalg.norm(view.tcp_pose().position - T_world_grasp.position))
+        nudged = float(np.linalg.norm(view.object_position(obj) - before[obj]))
+        if tcp_error > checks.reach_position_m:
+            raise PhaseFailed(f"the approach stopped {tcp_error * 1e3:.0f} mm short of the grasp")
+        if nudged > checks.disturb_m:
+            raise PhaseFailed(f"the approach pushed the {obj} {nudged * 1e3:.0f} mm")
+        self._others_still(before, obj, None)
+        attempt.stage = "reach"
+        self._exec.set_gripper(GRIPPER_CLOSED, cfg.close_s, "grasp")
+        if not view.is_grasped(obj):
+            raise PhaseFailed(f"the gripper closed but does not hold the {obj}", "reach")
+        T_tcp_object = view.tcp_pose().inverse() @ view.object_pose(obj)
+        z0 = view.object_position(obj)[2]
+        lifted = view.tcp_pose()
+        lifted = Pose(lifted.position + cfg.lift_m * UP, lifted.quat_wxyz)
+        everything = (*self.graspable, TABLE)
+        self._move_straight(lifted, "grasp", attempt, Attachment(obj, T_tcp_object), everything)
+        rise = view.object_position(obj)[2] - z0
+        if not view.is_grasped(obj) or rise < checks.lift_ratio * cfg.lift_m:
+            raise PhaseFailed(
+                f"the {obj} rose {rise * 1e3:.0f} mm of {cfg.lift_m * 1e3:.0f} mm", "reach"
+            )
+        self._others_still(before, obj, "reach")
+        attempt.stage = "grasp"
+        self._plans[f"grasp {obj}"] = plan
+
+    def _place_pose(self, hold: HoldTargets, yaw_deg: float) -> Pose:
+        place = hold.T_world_object_place
+        if yaw_deg:
+            half = np.deg2rad(yaw_deg) / 2
+            place = Pose(
+                place.position,
+                (Pose(quat_wxyz=np.array([np.cos(half), 0, 0, np.sin(half)])) @ place).quat_wxyz,
+            )
+        return place
+
+    def _transport(self, hold: HoldTargets, option: _Option, attempt: Attempt) -> None:
+        cfg, checks = self.config.motion, self.config.checks
+        view, obj = self.env.view, hold.object_name
+        before = self._positions()
+        self._sync_world()
+        T_tcp_object = view.tcp_pose().inverse() @ view.object_pose(obj)
+        T_object_tcp = T_tcp_object.inverse()
+        place = self._place_pose(hold, option.yaw_deg)
+        lift = (cfg.preplace_m + cfg.place_drop_m) * UP
+        preplace = Pose(place.position + lift, place.quat_wxyz)
+        path = hold.object_path
+        if hold.dwell is None:
+            legs = [(path, preplace, 0.0)]
+        else:  # go to the pause, keep still as long as the demonstration did, go on
+            d0, d1 = hold.dwell
+            pause = robust_pose(path[d0 : d1 + 1])
+            legs = [(path[: d0 + 1], pause, hold.dwell_s), (path[d1:], preplace, 0.0)]
+        mark = len(self._exec.recorder)
+        reference_points = []
+        for leg_path, leg_goal, pause_s in legs:
+            obj_reference = warp_path(leg_path, view.object_pose(obj), leg_goal)
+            reference_points.append(obj_reference[:, :3])
+            reference = (
+                thin(compose_path(obj_reference, T_object_tcp)) if option.follow_demo else None
+            )
+            request = PlanRequest(
+                self.env.robot_q(),
+                leg_goal @ T_object_tcp,
+                reference=reference,
+                attach=Attachment(obj, T_tcp_object),
+                finger_opening_m=view.gripper_opening_m(),
+                seed=self.seed,
+            )
+            self._sync_world()
+            plan = self._plan(request, attempt)
+            self._exec.follow(plan, "transport")
+            if pause_s:
+                self._exec.hold(pause_s, "transport")
+            if not view.is_grasped(obj):
+                raise PhaseFailed(f"the {obj} slipped out of the gripper during transport", "grasp")
+        executed = self._exec.recorder.object_positions(obj, mark)
+        if option.follow_demo:
+            deviation = path_deviation_m(np.concatenate(reference_points), executed)
+            if deviation > checks.follow_position_m:
+                raise PhaseFailed(
+                    f"the {obj} strayed {deviation * 1e3:.0f} mm from the demonstrated path",
+                    "grasp",
+                )
+        if hold.peak_tilt_rad > checks.follow_tilt_rad:
+            tilt = peak_tilt_rad(self._exec.recorder.object_quats(obj, mark))
+            if tilt < hold.peak_tilt_rad - checks.follow_tilt_rad:
+                raise PhaseFailed(
+                    f"the {obj} tilted {np.rad2deg(tilt):.0f} deg, the demonstration "
+                    f"{np.rad2deg(hold.peak_tilt_rad):.0f} deg",
+                    "grasp",
+                )
+        off = float(np.linalg.norm(view.object_position(obj) - preplace.position))
+        if off > checks.preplace_position_m:
+            raise PhaseFailed(
+                f"the {obj} ended {off * 1e3:.0f} mm from its pre-place pose", "grasp"
+            )
+        self._others_still(before, obj, "grasp")
+        attempt.stage = "transport"
+        self._plans[f"transport {obj}"] = plan
+        self._transport_place = place
+
+    def _release(self, hold: HoldTargets, option: _Option, attempt: Attempt) -> None:
+        cfg, checks = self.config.motion, self.config.checks
+        view, obj = self.env.view, hold.object_name
+        before = self._positions()
+        place = self._transport_place
+        T_tcp_object = view.tcp_pose().inverse() @ view.object_pose(obj)
+        lowered = (
+            Pose(place.position + cfg.place_drop_m * UP, place.quat_wxyz) @ T_tcp_object.inverse()
+        )
+        everything = (*self.graspable, TABLE)
+        attach = Attachment(obj, T_tcp_object)
+        self._move_straight(lowered, "release", attempt, attach, everything)
+        self._exec.set_gripper(GRIPPER_OPEN, cfg.open_s, "release")
+        tcp = view.tcp_pose()
+        retreat = Pose(tcp.position - cfg.retreat_m * tcp.rotation_matrix()[:, 2], tcp.quat_wxyz)
+        self._move_straight(retreat, "release", attempt, None, everything)
+        self._others_still(before, obj, "transport")
+        info = self._exec.recorder.last_info
+        if self._exec.recorder.any_success():  # e.g. a pour: success came while holding
+            attempt.stage = "place"
+            return
+        steps = round(
+            (checks.success_wait_s + self.env.task_spec.info.success_hold_s) / self.env.control_dt
+        )
+        for _ in range(steps):
+            if info.get("is_success"):
+                break
+            self._exec.hold(self.env.control_dt, "release")
+            info = self._exec.recorder.last_info
+        if not info.get("is_success"):
+            where = np.round(view.object_position(obj), 3).tolist()
+            raise PhaseFailed(
+                f"the task's success did not hold within {checks.success_wait_s:.1f} s of "
+                f"letting go ({obj} at {where} m)",
+                "transport",
+            )
+        attempt.stage = "place"
+
+
+def _as_dict(config: Any) -> dict[str, Any]:
+    from dataclasses import asdict
+
+    return asdict(config)

@@ -1,0 +1,68 @@
+"""Executing plans in the env: joint-target actions at the control rate, gripper commands,
+settling, and checkpoints that restore the env, the recorder and the commanded targets."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+from numpy.typing import NDArray
+
+from demobridge_env.env import EnvState
+from retarget.coordinator.config import MotionConfig
+from retarget.rollout import RolloutRecorder
+from retarget.types import Plan
+
+GRIPPER_OPEN, GRIPPER_CLOSED = 0.0, 1.0
+
+
+@dataclass(frozen=True)
+class Checkpoint:
+    state: EnvState
+    mark: int
+    q_target: NDArray[np.float64]
+    gripper: float
+
+
+class Executor:
+    def __init__(self, recorder: RolloutRecorder, config: MotionConfig) -> None:
+        self.recorder = recorder
+        self.env = recorder.env
+        self.config = config
+        self.q_target = self.env.robot_q()
+        self.gripper = GRIPPER_OPEN
+
+    def checkpoint(self) -> Checkpoint:
+        return Checkpoint(
+            self.env.get_state(), self.recorder.mark(), self.q_target.copy(), self.gripper
+        )
+
+    def restore(self, cp: Checkpoint) -> None:
+        """Put the env, the recorded steps and the commanded targets back to ``cp`` exactly."""
+        self.env.set_state(cp.state)
+        self.recorder.truncate(cp.mark)
+        self.q_target = cp.q_target.copy()
+        self.gripper = cp.gripper
+
+    def _step(self, q: NDArray[np.float64], phase: str) -> None:
+        self.q_target = np.asarray(q, dtype=np.float64)
+        self.recorder.step(np.append(self.q_target, self.gripper), phase)
+
+    def hold(self, seconds: float, phase: str) -> int:
+        steps = max(1, round(seconds / self.env.control_dt))
+        for _ in range(steps):
+            self._step(self.q_target, phase)
+        return steps
+
+    def follow(self, plan: Plan, phase: str, min_duration_s: float = 0.0) -> int:
+        """Track ``plan`` (stretched to at least ``min_duration_s``), then settle."""
+        if plan.duration_s < min_duration_s:
+            plan = replace(plan, dt=min_duration_s / max(len(plan.q) - 1, 1))
+        targets = plan.resample(self.env.control_dt)[1:]
+        for q in targets:
+            self._step(q, phase)
+        return len(targets) + self.hold(self.config.settle_s, phase)
+
+    def set_gripper(self, command: float, seconds: float, phase: str) -> int:
+        self.gripper = float(command)
+        return self.hold(seconds, phase)
