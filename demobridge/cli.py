@@ -120,6 +120,9 @@ def build_parser() -> argparse.ArgumentParser:
     bspeed.add_argument("--obstacles", type=int, default=120, help="clutter spheres per scene")
     bspeed.add_argument("--json", action="store_true", help="print the figures as JSON")
     bspeed.set_defaults(func=_cmd_bench_planner_speed)
+    from demobridge.export_cli import register as register_export
+
+    register_export(sub)
     return parser
 
 

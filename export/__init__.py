@@ -1,0 +1,31 @@
+"""Rollouts → datasets for policy learning: LeRobot datasets and a LeRobot env plugin.
+
+Only this package imports torch and lerobot (``pip install demobridge[lerobot]``).
+
+- :func:`export_rollouts` writes validated rollouts as a LeRobot dataset (``lerobot_writer``);
+- :func:`load_provenance` reads each episode's provenance back (``provenance``);
+- ``lerobot_env`` registers ``--env.type=demobridge`` for ``lerobot-eval``.
+"""
+
+from export.errors import (
+    DatasetExistsError,
+    ExportError,
+    IncompatibleDatasetError,
+    NoRolloutsError,
+    NotValidatedError,
+    UnknownCameraError,
+)
+from export.lerobot_writer import ExportReport, export_rollouts
+from export.provenance import load_provenance
+
+__all__ = [
+    "DatasetExistsError",
+    "ExportError",
+    "ExportReport",
+    "IncompatibleDatasetError",
+    "NoRolloutsError",
+    "NotValidatedError",
+    "UnknownCameraError",
+    "export_rollouts",
+    "load_provenance",
+]
