@@ -65,6 +65,59 @@ def _cmd_bench_planner(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_retarget(args: argparse.Namespace) -> int:
+    from demobridge.retarget_run import run_retarget
+
+    result, files = run_retarget(args.task, Path(args.demo), Path(args.out), seed=args.seed)
+    print(result.report.summary())
+    print(
+        f"wrote {files.rollout}, {files.trajectory}, {files.report}"
+        + (f", {files.video}" if files.video else "")
+    )
+    return 0 if result.report.success else 1
+
+
+def _cmd_bench_tasks(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from retarget.bench.tasks import (
+        METHODS,
+        format_table,
+        json_summary,
+        parse_choices,
+        parse_tasks,
+        plot_results,
+        run_task_bench,
+    )
+
+    tasks = parse_tasks(args.task)
+    methods = parse_choices(args.methods, METHODS, "method")
+    if args.demos < 1:
+        raise DemoBridgeError(f"--demos must be >= 1, got {args.demos}")
+    total = len(tasks) * len(methods) * args.demos
+    with tqdm(total=total, desc="bench tasks", unit="rollout", file=sys.stderr) as bar:
+
+        def step(what: str) -> None:
+            bar.set_postfix_str(what[:60])
+            bar.update()
+
+        results = run_task_bench(tasks, methods, args.demos, args.seed, progress=step)
+    summary = json_summary(results, args.seed)
+    if args.out:
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        rows = [r.__dict__ for r in results]
+        (out / "results.json").write_text(json.dumps({**summary, "demos": rows}, indent=2))
+        plot_results(results, out / "tasks_bench.png")
+    if args.json:
+        print(json.dumps(summary, allow_nan=False))
+    else:
+        print(format_table(results))
+        if args.out:
+            print(f"wrote {Path(args.out) / 'results.json'} and tasks_bench.png")
+    return 0
+
+
 def _cmd_envs(args: argparse.Namespace) -> int:
     from demobridge_env import ENV_IDS
 
@@ -83,6 +136,15 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--out", default="runs/demo", help="output folder (default runs/demo)")
     demo.add_argument("--seed", type=int, default=0)
     demo.set_defaults(func=_cmd_demo)
+
+    ret = sub.add_parser(
+        "retarget", help="retarget one demonstration into a validated rollout (run folder)"
+    )
+    ret.add_argument("--task", required=True, help="mug_on_plate, cup_stack or pour_milk")
+    ret.add_argument("--demo", required=True, help="a demo file (.npz, format_version 1)")
+    ret.add_argument("--out", required=True, help="run folder to write")
+    ret.add_argument("--seed", type=int, default=0)
+    ret.set_defaults(func=_cmd_retarget)
 
     envs = sub.add_parser("envs", help="list the registered env ids")
     envs.set_defaults(func=_cmd_envs)
@@ -112,6 +174,16 @@ def build_parser() -> argparse.ArgumentParser:
     bplan.add_argument("--out", default=None, help="folder for results.json and the plot")
     bplan.add_argument("--json", action="store_true", help="print the aggregate as JSON")
     bplan.set_defaults(func=_cmd_bench_planner)
+    btasks = bench_sub.add_parser(
+        "tasks", help="the task benchmark (the paper's Table 2) on noisy synthetic demos"
+    )
+    btasks.add_argument("--task", default="all", help="all, or comma-separated task names")
+    btasks.add_argument("--demos", type=int, default=10, help="demos per task")
+    btasks.add_argument("--seed", type=int, default=0)
+    btasks.add_argument("--methods", default="ours,yoto,robowheel", help="comma-separated")
+    btasks.add_argument("--out", default=None, help="folder for results.json and the plot")
+    btasks.add_argument("--json", action="store_true", help="print the aggregate as JSON")
+    btasks.set_defaults(func=_cmd_bench_tasks)
     bspeed = bench_sub.add_parser(
         "planner-speed", help="planner wall time per stage on generated cluttered scenes"
     )

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from demobridge_env.demo import Demo
 from demobridge_env.pose import Pose
 from retarget.events.phases import Events
 from retarget.hand_gripper import HandGripperConfig, hand_to_gripper
@@ -83,16 +84,10 @@ def demo_targets(
 ) -> DemoTargets:
     """Targets from extracted ``events``; ``object_names`` are the scene's graspable objects."""
     demo = events.cleaned
-    first_grasp = {}
+    first_grasp: dict[str, int] = {}
     for hold in events.holds:
         first_grasp.setdefault(hold.object_name, hold.grasp_frame)
-    initial = {}
-    for name in object_names:
-        if name not in demo.object_poses:
-            continue
-        stop = max(first_grasp.get(name, POSE_WINDOW), 1)
-        window = demo.object_poses[name][max(0, stop - POSE_WINDOW) : stop]
-        initial[name] = resting_pose(window)
+    initial = initial_object_poses(demo, object_names, first_grasp)
     track = hand_to_gripper(demo.hand_keypoints, hand)
     tcp = np.array([Pose.from_matrix(T).as_array() for T in track.T_world_tcp])
     holds = []
@@ -119,6 +114,20 @@ def demo_targets(
             )
         )
     return DemoTargets(initial, tuple(holds))
+
+
+def initial_object_poses(
+    demo: Demo, object_names: tuple[str, ...], first_grasp: dict[str, int]
+) -> dict[str, Pose]:
+    """Each tracked object's resting pose over the frames before it was first grasped."""
+    initial = {}
+    for name in object_names:
+        if name not in demo.object_poses:
+            continue
+        stop = max(first_grasp.get(name, POSE_WINDOW), 1)
+        window = demo.object_poses[name][max(0, stop - POSE_WINDOW) : stop]
+        initial[name] = resting_pose(window)
+    return initial
 
 
 def find_dwell(path: NDArray[np.float64], fps: float) -> tuple[int, int] | None:

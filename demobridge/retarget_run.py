@@ -1,0 +1,127 @@
+"""``demobridge retarget``: one demonstration to a validated rollout, written to a run folder.
+
+The run folder holds::
+
+    rollout.npz       the committed env steps (retarget.rollout format, with the physics states)
+    trajectory.npz    the executed joint targets and gripper commands at the control rate,
+                      and each committed plan's knots
+    report.json       every attempt with its outcome and reason, timings, detected events
+    rollout.mp4       the rollout rendered from the front camera
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import imageio.v2 as imageio
+import numpy as np
+from tqdm import tqdm
+
+from demobridge_env.demo import Demo
+from demobridge_env.demo_io import load_demo
+from demobridge_env.errors import DemoBridgeError
+from demobridge_env.registration import make
+from retarget.bench.tasks import ENV_KWARGS, TASK_ENV_IDS, task_env
+from retarget.coordinator.coordinator import Coordinator, RetargetResult
+from retarget.rollout import Rollout, save_rollout
+
+VIDEO_CAMERA = "front"
+
+
+@dataclass(frozen=True)
+class RunFiles:
+    run_dir: Path
+    rollout: Path
+    trajectory: Path
+    report: Path
+    video: Path | None
+
+
+def check_task(task: str) -> str:
+    if task not in TASK_ENV_IDS:
+        raise DemoBridgeError(f"unknown task {task!r}; valid: {', '.join(TASK_ENV_IDS)}")
+    return TASK_ENV_IDS[task]
+
+
+def retarget_demo(task: str, demo: Demo, seed: int = 0, progress: bool = True) -> RetargetResult:
+    check_task(task)
+    env = task_env(task)
+    coordinator = Coordinator(env, TASK_ENV_IDS[task], env_kwargs=ENV_KWARGS, seed=seed)
+    bar = tqdm(desc=f"retargeting {task}", unit=" attempt", disable=not progress)
+    try:
+        return coordinator.run(
+            demo, progress=lambda what: (bar.set_postfix_str(what), bar.update())
+        )
+    finally:
+        bar.close()
+        env.close()
+
+
+def render_rollout(rollout: Rollout, path: Path, progress: bool = True) -> Path:
+    env = make(
+        rollout.env_id,
+        **rollout.env_kwargs,
+        render_mode="rgb_array",
+        render_camera=VIDEO_CAMERA,
+    ).unwrapped
+    env.reset(seed=rollout.reset_seed, options=rollout.reset_options or None)
+    frames = []
+    for i in tqdm(
+        range(rollout.num_steps + 1), desc="rendering", unit="frame", disable=not progress
+    ):
+        env.set_state(rollout.state(i))
+        frames.append(env.render())
+    env.close()
+    _atomic_write(
+        path,
+        lambda tmp: imageio.mimwrite(
+            str(tmp), frames, fps=round(1 / rollout.control_dt), macro_block_size=1
+        ),
+    )
+    return path
+
+
+def _atomic_write(path: Path, write) -> None:  # type: ignore[no-untyped-def]
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}-", suffix=path.suffix)
+    os.close(fd)
+    try:
+        write(Path(tmp))
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def write_run(result: RetargetResult, run_dir: Path, video: bool = True) -> RunFiles:
+    run_dir.mkdir(parents=True, exist_ok=True)
+    rollout_path = save_rollout(result.rollout, run_dir)
+    trajectory = run_dir / "trajectory.npz"
+    arrays = {
+        "control_dt": np.array(result.rollout.control_dt),
+        "joint_targets": result.rollout.actions[:, :7],
+        "gripper": result.rollout.actions[:, 7],
+    }
+    for name, plan in result.plans.items():
+        key = name.replace(" ", "_")
+        arrays[f"plan/{key}/q"] = plan.q
+        arrays[f"plan/{key}/dt"] = np.array(plan.dt)
+    _atomic_write(trajectory, lambda tmp: np.savez(tmp, **arrays))  # type: ignore[arg-type]
+    report = run_dir / "report.json"
+    text = json.dumps(result.report.to_dict(), indent=2)
+    _atomic_write(report, lambda tmp: tmp.write_text(text))
+    video_path = None
+    if video and result.rollout.num_steps:
+        video_path = render_rollout(result.rollout, run_dir / "rollout.mp4")
+    return RunFiles(run_dir, rollout_path, trajectory, report, video_path)
+
+
+def run_retarget(
+    task: str, demo_path: Path, run_dir: Path, seed: int = 0
+) -> tuple[RetargetResult, RunFiles]:
+    demo = load_demo(demo_path)
+    result = retarget_demo(task, demo, seed)
+    return result, write_run(result, run_dir)
