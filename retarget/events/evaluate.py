@@ -67,9 +67,7 @@ def event_frame_errors(
         best = max(overlaps)[1]
         used.add(best)
         hold = events.holds[best]
-        errors.append(
-            EventError(name, abs(hold.grasp_frame - g), abs(hold.release_frame - r))
-        )
+        errors.append(EventError(name, abs(hold.grasp_frame - g), abs(hold.release_frame - r)))
     return tuple(errors), len(events.holds) - len(used)
 
 
@@ -146,7 +144,7 @@ def main(argv: Sequence[str] | None = None) -> None:
         missed = sum(1 for r in results for e in r.errors if math.isinf(e.grasp_frames))
         spurious = sum(r.spurious_holds for r in results)
         print(
-            f"{task:<14}{np.median(errors):>8.1f}{np.percentile(errors, 90):>8.1f}"
+            f"{task:<14}{np.median(errors):>8.1f}{np.percentile(errors, 90, method='higher'):>8.1f}"
             f"{errors.max():>8.1f}{missed:>8d}{spurious:>10d}"
         )
         if args.verbose:

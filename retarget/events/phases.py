@@ -55,9 +55,7 @@ def extract_events(
     cleaned = filter_demo(demo, filter_config)
     keypoints, _ = repair_skeleton(cleaned.hand_keypoints)
     cleaned = replace(cleaned, hand_keypoints=keypoints)
-    holds = find_holds(
-        cleaned.t, keypoints, cleaned.wrist_pose, cleaned.object_poses, contact_config
-    )
+    holds = find_holds(cleaned, demo, contact_config)
     if not holds:
         raise DemoBridgeError(
             f"no grasp found in demo {demo.source!r}: no object moves together with the hand "
