@@ -15,11 +15,13 @@ from export.errors import (
     NotValidatedError,
     UnknownCameraError,
 )
+from export.lerobot_env import DemoBridgeEnvConfig
 from export.lerobot_writer import ExportReport, export_rollouts
 from export.provenance import load_provenance
 
 __all__ = [
     "DatasetExistsError",
+    "DemoBridgeEnvConfig",
     "ExportError",
     "ExportReport",
     "IncompatibleDatasetError",
