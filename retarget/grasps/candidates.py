@@ -185,10 +185,10 @@ def grasp_candidates(
 
     T_object_tcp, pair, width, opening = T_object_tcp[ok], pair[ok], width[ok], opening[ok]
     T_object_demo = None
-    flip = np.zeros(len(pair), dtype=bool)
+    flip: NDArray[np.bool_] = np.zeros(len(pair), dtype=bool)
     if T_world_tcp_demo is not None:
         T_object_demo = np.linalg.inv(T_wo) @ T_world_tcp_demo.as_matrix()
-        flip = T_object_tcp[:, :3, 1] @ T_object_demo[:3, 1] < 0
+        flip = np.asarray(T_object_tcp[:, :3, 1] @ T_object_demo[:3, 1] < 0)
         T_object_tcp[flip, :3, :2] *= -1.0  # a half turn about z: the same grasp
     down_object = T_wo[:3, :3].T @ np.array([0.0, 0.0, -1.0])
     score = _scores(T_object_tcp, T_object_demo, down_object, cfg)
@@ -200,8 +200,8 @@ def grasp_candidates(
             width_m=float(width[i]),
             opening_m=float(opening[i]),
             score=float(score[i]),
-            contacts_object=np.stack([pairs.p1[pair[i]], pairs.p2[pair[i]]])[::sign[i]],
-            normals_object=np.stack([pairs.n1[pair[i]], pairs.n2[pair[i]]])[::sign[i]],
+            contacts_object=np.stack([pairs.p1[pair[i]], pairs.p2[pair[i]]])[:: sign[i]],
+            normals_object=np.stack([pairs.n1[pair[i]], pairs.n2[pair[i]]])[:: sign[i]],
         )
         for i in order
     ]

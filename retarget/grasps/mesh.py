@@ -39,7 +39,7 @@ class _Occupancy:
     pitch_m: float
     filled: NDArray[np.bool_]  # (nx, ny, nz)
 
-    def contains(self, points_part: NDArray[np.float64]) -> NDArray[np.bool_]:
+    def contains(self, points_part: NDArray[np.floating]) -> NDArray[np.bool_]:
         # The outermost voxel layer is empty (the grids pad the bounds by more than a pitch),
         # so clamping outside points onto it answers False for them.
         shape = np.array(self.filled.shape)
@@ -115,7 +115,9 @@ class ObjectGeometry:
             return np.asarray(np.all(np.abs(q) < size - margin_m, axis=-1))
         if part.kind == "cylinder":
             radial = np.hypot(q[..., 0], q[..., 1])
-            return np.asarray((radial < size[0] - margin_m) & (np.abs(q[..., 2]) < size[1] - margin_m))
+            return np.asarray(
+                (radial < size[0] - margin_m) & (np.abs(q[..., 2]) < size[1] - margin_m)
+            )
         if part.kind == "sphere":
             return np.asarray(np.linalg.norm(q, axis=-1) < size[0] - margin_m)
         if part.kind == "capsule":
@@ -192,6 +194,8 @@ def object_geometry(obj: ObjectSpec) -> ObjectGeometry:
         face_part.append(np.full(len(local.faces), i, dtype=np.int64))
         transforms.append(np.linalg.inv(T_object_part))
     mesh = trimesh.util.concatenate(meshes)
+    if not isinstance(mesh, trimesh.Trimesh):
+        raise MeshLoadError(f"object {obj.name!r}: its parts did not give one triangle mesh")
     return ObjectGeometry(
         name=obj.name,
         parts=obj.parts,
