@@ -32,7 +32,7 @@ from retarget.coordinator.report import STAGES
 from retarget.events.filtering import filter_demo
 from retarget.rollout import Rollout
 from retarget.stages import rollout_stages
-from tasks.synthetic.demos import TASKS, GroundTruth, synthetic_demo
+from tasks.synthetic.demos import TASKS, GroundTruth, noisy_synthetic_demo
 
 JSON_FORMAT_VERSION = 1
 METHODS: tuple[str, ...] = ("ours", "yoto", "robowheel")
@@ -92,7 +92,7 @@ def run_one(
     judge_env: DemoBridgeEnv,
     coordinator: Coordinator | None,
 ) -> tuple[DemoResult, Rollout]:
-    demo, truth = synthetic_demo(task, demo_seed)
+    demo, truth = noisy_synthetic_demo(task, demo_seed)
     held = truth.held_object
     env_id = TASK_ENV_IDS[task]
     start = time.perf_counter()

@@ -4,7 +4,7 @@
 truly held object, how many frames the detected grasp and release are off (the hold of that
 object overlapping the true window most is the one scored; none found scores ``inf``).
 ``synthetic_event_errors(task, seeds)`` runs it on ``synthetic_demo(task, seed)`` under the
-default single-view ``NoiseModel`` (noise seeded with ``(seed, NOISE_SEED_TAG)``).
+default single-view ``NoiseModel`` (``tasks.synthetic.demos.noisy_synthetic_demo``).
 
     python -m retarget.events.evaluate --seeds 0-19 [--task mug_on_plate] [--clean]
 
@@ -23,10 +23,8 @@ import numpy as np
 from demobridge_env.demo import Demo
 from demobridge_env.errors import DemoBridgeError
 from retarget.events.phases import Events, extract_events
-from tasks.synthetic.demos import TASKS, GroundTruth, synthetic_demo
-from tasks.synthetic.noise import NoiseModel, apply_noise
-
-NOISE_SEED_TAG = 2  # synthetic_demo uses (seed) and (seed, 1); the noise draws from (seed, 2)
+from tasks.synthetic.demos import TASKS, GroundTruth, noisy_synthetic_demo, synthetic_demo
+from tasks.synthetic.noise import NoiseModel
 
 
 @dataclass(frozen=True)
@@ -69,15 +67,6 @@ def event_frame_errors(
         hold = events.holds[best]
         errors.append(EventError(name, abs(hold.grasp_frame - g), abs(hold.release_frame - r)))
     return tuple(errors), len(events.holds) - len(used)
-
-
-def noisy_synthetic_demo(
-    task: str, seed: int, noise: NoiseModel | None = None
-) -> tuple[Demo, GroundTruth]:
-    """``synthetic_demo(task, seed)`` as a single-view tracker sees it, and its ground truth."""
-    clean, truth = synthetic_demo(task, seed)
-    rng = np.random.default_rng((seed, NOISE_SEED_TAG))
-    return apply_noise(clean, noise or NoiseModel(), rng), truth
 
 
 def demo_event_errors(demo: Demo, truth: GroundTruth) -> DemoEventErrors:

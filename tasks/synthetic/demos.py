@@ -28,6 +28,7 @@ from demobridge_env.task import Task
 from tasks import cup_stack, mug_on_plate, pour_milk
 from tasks.synthetic.hand import HandModel
 from tasks.synthetic.motion import HeldMove, PhaseDurations, PickPlaceScript, pick_and_place
+from tasks.synthetic.noise import NoiseModel, apply_noise
 
 TASKS = ("mug_on_plate", "cup_stack", "pour_milk")
 GraspStyle = Literal["side", "top"]
@@ -248,3 +249,16 @@ def synthetic_demo(task: str, seed: int, fps: float = 30.0) -> tuple[Demo, Groun
         T_world_object_target=target,
     )
     return demo, truth
+
+
+NOISE_SEED_TAG = 2  # synthetic_demo draws from (seed) and (seed, 1); the noise from (seed, 2)
+
+
+def noisy_synthetic_demo(
+    task: str, seed: int, noise: NoiseModel | None = None
+) -> tuple[Demo, GroundTruth]:
+    """``synthetic_demo(task, seed)`` as a single-view tracker sees it (the default
+    ``NoiseModel`` unless ``noise`` is given), and its ground truth (clean)."""
+    clean, truth = synthetic_demo(task, seed)
+    rng = np.random.default_rng((seed, NOISE_SEED_TAG))
+    return apply_noise(clean, noise or NoiseModel(), rng), truth

@@ -14,7 +14,7 @@ from retarget.coordinator.coordinator import Coordinator
 from retarget.coordinator.report import STAGES
 from retarget.rollout import replay
 from retarget.stages import rollout_stages
-from tasks.synthetic.demos import synthetic_demo
+from tasks.synthetic.demos import noisy_synthetic_demo as synthetic_demo
 
 FEASIBLE_SEED = 0
 INFEASIBLE_SEED = 7  # synthetic_demo marks this seed's demonstrated grasp as infeasible

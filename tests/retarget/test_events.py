@@ -9,16 +9,12 @@ import pytest
 from demobridge_env.demo import Demo
 from demobridge_env.errors import DemoBridgeError
 from retarget.events.contact import Hold
-from retarget.events.evaluate import (
-    event_frame_errors,
-    noisy_synthetic_demo,
-    synthetic_event_errors,
-)
+from retarget.events.evaluate import event_frame_errors, synthetic_event_errors
 from retarget.events.filtering import FilterConfig, filter_demo
 from retarget.events.onset import motion_end, motion_onset
 from retarget.events.phases import Events, extract_events
 from retarget.events.skeleton import bone_lengths, repair_skeleton
-from tasks.synthetic.demos import TASKS, synthetic_demo
+from tasks.synthetic.demos import TASKS, noisy_synthetic_demo, synthetic_demo
 from tasks.synthetic.noise import NoiseModel, apply_noise
 
 FPS = 30.0
