@@ -1,5 +1,5 @@
 # Two entry points do all the set-up on a fresh machine:
-#   make demo   -- scripted MugOnPlate-v0 rollout: prints a summary, writes an mp4
+#   make demo   -- retarget the bundled mug-on-plate demo: report, video, LeRobot dataset
 #   make test   -- lint, type-check, the fast suite, then the slow suite
 PYTHON := $(shell scripts/find_python.sh)
 VENV := .venv

@@ -16,7 +16,7 @@ from demobridge_env.errors import DemoBridgeError
 def _cmd_demo(args: argparse.Namespace) -> int:
     from demobridge.demo import format_result, run_demo
 
-    result = run_demo(Path(args.out), seed=args.seed)
+    result = run_demo(Path(args.out), seed=args.seed, export=not args.no_export)
     print(format_result(result))
     return 0 if result.success else 1
 
@@ -131,10 +131,12 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
 
     demo = sub.add_parser(
-        "demo", help="scripted MugOnPlate-v0 rollout; prints a summary, writes mp4"
+        "demo",
+        help="retarget the bundled mug-on-plate demo: report, run folder, video, LeRobot set",
     )
     demo.add_argument("--out", default="runs/demo", help="output folder (default runs/demo)")
     demo.add_argument("--seed", type=int, default=0)
+    demo.add_argument("--no-export", action="store_true", help="skip the LeRobot dataset")
     demo.set_defaults(func=_cmd_demo)
 
     ret = sub.add_parser(

@@ -1,103 +1,73 @@
-"""``demobridge demo``: a scripted pick-and-place rollout in MugOnPlate-v0, saved as an mp4."""
+"""``demobridge demo``: the main job on embedded defaults.
+
+It retargets the bundled noisy synthetic demonstration of mug-on-plate into a rollout that the
+simulator executed and checked, prints the coordinator's report, writes the run folder
+(rollout, trajectory, report, video) and, when the ``lerobot`` extra is installed, exports
+the rollout as a small LeRobot dataset and prints how to load it.
+"""
 
 from __future__ import annotations
 
+import importlib.util
+import shutil
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
-import gymnasium as gym
-import imageio.v2 as imageio
-import numpy as np
-from tqdm import tqdm
+from demobridge.retarget_run import RunFiles, retarget_demo, write_run
+from demobridge_env.demo_io import load_demo
+from demobridge_env.paths import assets_dir
+from retarget.coordinator.report import RetargetReport
 
-import demobridge_env  # noqa: F401  (registers the envs)
-from demobridge.scripted import ScriptedController, pick_and_place, top_down_grasp
-from demobridge_env.env import DemoBridgeEnv
-from demobridge_env.errors import DemoBridgeError
-from demobridge_env.pose import Pose
-from tasks import mug_on_plate as mop
-
-GRASP_BELOW_RIM_M = 0.03  # TCP depth below the mug's rim for a top-down grasp
-RELEASE_CLEARANCE_M = 0.006  # mug bottom above the plate when the gripper opens
+TASK = "mug_on_plate"
+BUNDLED_DEMO = "demos/mug_on_plate_synthetic_seed0.npz"
+REPO_ID = "demobridge/mug_on_plate_demo"
+CAMERAS = ("front",)
 
 
 @dataclass(frozen=True)
 class DemoResult:
-    seed: int
-    steps: int
-    success: bool
-    first_success_step: int | None
-    mug_final: Pose
+    report: RetargetReport
+    files: RunFiles
+    dataset_summary: str | None
     wall_s: float
-    video: Path
+
+    @property
+    def success(self) -> bool:
+        return self.report.success
 
 
-def mug_on_plate_waypoints(env: DemoBridgeEnv) -> list:
-    view = env.view
-    mug = view.object_pose("mug")
-    plate = view.object_pose("plate")
-    closing_axis = mug.rotation_matrix()[:, 1]  # across the body, away from the handle
-    grasp_height = mop.MUG_HEIGHT_M - GRASP_BELOW_RIM_M
-    T_grasp = top_down_grasp(mug.position + [0, 0, grasp_height], closing_axis)
-    release_z = plate.position[2] + mop.PLATE_THICKNESS_M + RELEASE_CLEARANCE_M + grasp_height
-    T_release = top_down_grasp(np.append(plate.position[:2], release_z), closing_axis)
-    return pick_and_place(T_grasp, T_release)
-
-
-def _frame(env: DemoBridgeEnv) -> np.ndarray:
-    frame = env.render()
-    if frame is None:
-        raise DemoBridgeError("the demo env was made without render_mode='rgb_array'")
-    return frame
-
-
-def run_demo(out_dir: Path, seed: int = 0, settle_steps: int = 30) -> DemoResult:
-    out_dir.mkdir(parents=True, exist_ok=True)
-    env = gym.make("demobridge/MugOnPlate-v0", render_mode="rgb_array", terminate_on_success=False)
-    base: DemoBridgeEnv = env.unwrapped  # type: ignore[assignment]
+def run_demo(out_dir: Path, seed: int = 0, export: bool = True) -> DemoResult:
     start = time.perf_counter()
-    env.reset(seed=seed)
-    frames: list[Any] = [_frame(base)]
-    controller = ScriptedController(base)
-    actions = list(controller.actions(mug_on_plate_waypoints(base)))
-    hold = actions[-1].copy()
-    actions += [hold] * settle_steps
-    first_success = None
-    info: dict = {}
-    for i, action in enumerate(tqdm(actions, desc="MugOnPlate-v0 rollout", unit="step")):
-        _, _, terminated, truncated, info = env.step(action)
-        frames.append(_frame(base))
-        if info["is_success"] and first_success is None:
-            first_success = i + 1
-        if terminated or truncated:
-            break
-    video = out_dir / "mug_on_plate.mp4"
-    imageio.mimwrite(str(video), frames, fps=base.metadata["render_fps"], macro_block_size=1)
-    result = DemoResult(
-        seed=seed,
-        steps=i + 1,
-        success=bool(info["is_success"]),
-        first_success_step=first_success,
-        mug_final=base.view.object_pose("mug"),
-        wall_s=time.perf_counter() - start,
-        video=video,
-    )
-    env.close()
-    return result
+    demo = load_demo(assets_dir() / BUNDLED_DEMO)
+    result = retarget_demo(TASK, demo, seed)
+    files = write_run(result, out_dir)
+    summary = None
+    if export and result.report.success and importlib.util.find_spec("lerobot") is not None:
+        from export.lerobot_writer import export_rollouts
+
+        root = out_dir / "lerobot"
+        shutil.rmtree(root, ignore_errors=True)  # the demo rewrites its dataset every run
+        report = export_rollouts(
+            [result.rollout], REPO_ID, root, CAMERAS, sources=[str(out_dir)], progress=True
+        )
+        summary = report.summary()
+    return DemoResult(result.report, files, summary, time.perf_counter() - start)
 
 
 def format_result(result: DemoResult) -> str:
-    mug = result.mug_final
-    first = f" (first at step {result.first_success_step})" if result.first_success_step else ""
-    return "\n".join(
-        [
-            f"DemoBridge demo: scripted pick-and-place, MugOnPlate-v0, seed {result.seed}",
-            f"  steps executed     : {result.steps} at 20 Hz ({result.steps / 20:.1f} s simulated)",
-            f"  success            : {result.success}{first}",
-            f"  mug final position : {np.round(mug.position, 4).tolist()} m",
-            f"  wall time          : {result.wall_s:.1f} s",
-            f"  video              : {result.video}",
-        ]
-    )
+    lines = [
+        f"DemoBridge demo: retarget {BUNDLED_DEMO} (noisy synthetic human demo) in MugOnPlate-v0",
+        result.report.summary(),
+        f"run folder: {result.files.run_dir} (rollout.npz, trajectory.npz, report.json"
+        + (", rollout.mp4)" if result.files.video else ")"),
+    ]
+    if result.dataset_summary:
+        lines.append("LeRobot dataset:")
+        lines.append(result.dataset_summary)
+    elif result.success:
+        lines.append(
+            "LeRobot export skipped: install the extra with pip install 'demobridge[lerobot]'"
+        )
+    lines.append(f"wall time: {result.wall_s:.1f} s")
+    return "\n".join(lines)

@@ -18,6 +18,7 @@ from demobridge_env.errors import DemoBridgeError
 from demobridge_env.pose import Pose
 from demobridge_env.robot import panda_constants as pc
 from demobridge_env.robot.panda import load_panda_model
+from tasks import mug_on_plate as mop
 
 IK_POSITION_TOL_M = 5e-4
 IK_ORIENTATION_TOL_RAD = 5e-3
@@ -150,3 +151,20 @@ def pick_and_place(
         Waypoint(None, 0.0, 0.6),
         Waypoint(pre_release, 0.0, dur(T_world_release, pre_release)),
     ]
+
+
+GRASP_BELOW_RIM_M = 0.03  # TCP depth below the mug's rim for a top-down grasp
+RELEASE_CLEARANCE_M = 0.006  # mug bottom above the plate when the gripper opens
+
+
+def mug_on_plate_waypoints(env: DemoBridgeEnv) -> list[Waypoint]:
+    """A scripted top-down pick of the mug and place on the plate, from the env's state."""
+    view = env.view
+    mug = view.object_pose("mug")
+    plate = view.object_pose("plate")
+    closing_axis = mug.rotation_matrix()[:, 1]  # across the body, away from the handle
+    grasp_height = mop.MUG_HEIGHT_M - GRASP_BELOW_RIM_M
+    T_grasp = top_down_grasp(mug.position + [0, 0, grasp_height], closing_axis)
+    release_z = plate.position[2] + mop.PLATE_THICKNESS_M + RELEASE_CLEARANCE_M + grasp_height
+    T_release = top_down_grasp(np.append(plate.position[:2], release_z), closing_axis)
+    return pick_and_place(T_grasp, T_release)

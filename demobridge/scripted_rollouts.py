@@ -12,8 +12,7 @@ import gymnasium as gym
 import numpy as np
 
 import demobridge_env  # noqa: F401  (registers the env ids)
-from demobridge.demo import mug_on_plate_waypoints
-from demobridge.scripted import ScriptedController
+from demobridge.scripted import ScriptedController, mug_on_plate_waypoints
 from demobridge_env.env import DemoBridgeEnv
 from retarget.rollout import Rollout, RolloutRecorder
 
