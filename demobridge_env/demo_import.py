@@ -320,7 +320,7 @@ def _rigid(
 ) -> bool:
     """Whether every ``(N, 4, 4)`` matrix is a finite rigid transform; reports the others."""
     R = mats[:, :3, :3]
-    finite = np.isfinite(mats).all(axis=(1, 2))
+    finite = np.all(np.isfinite(mats), axis=(1, 2)).astype(bool)
     safe = np.where(finite[:, None, None], R, np.eye(3))
     orthonormal = np.abs(np.swapaxes(safe, 1, 2) @ safe - np.eye(3)).max(axis=(1, 2)) <= _RIGID_TOL
     bottom = np.abs(np.where(finite[:, None], mats[:, 3], 0.0) - [0, 0, 0, 1]).max(axis=1)

@@ -461,7 +461,7 @@ def _check_valid_frames(
     if values is None or valid is None or len(values) != len(valid):
         return
     flat = values.reshape(len(values), -1)
-    finite = np.isfinite(flat).all(axis=1)
+    finite = np.all(np.isfinite(flat), axis=1, keepdims=False).astype(bool)
     if (bad := valid & ~finite).any():
         p.add(key, f"non-finite values in {_frames(bad, 'valid ')}")
     if is_pose:

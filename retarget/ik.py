@@ -64,8 +64,9 @@ class CollisionAwareIk:
         e = pose_error(T_target[None], T_tcp)[0]
         W = np.array([1.0, 1.0, 1.0, w_orientation, w_orientation, w_orientation])
         Jw = J[0] * W[:, None]
+        rows: NDArray[np.intp]
         if clear is None:
-            m, rows = 0, np.zeros(0, dtype=int)
+            m, rows = 0, np.zeros(0, dtype=np.intp)
         else:
             state = self.collision.robot.evaluate(q[None])
             act = self.collision.active_set(state, clear, IK_PAIRS, IK_MARGIN_M)

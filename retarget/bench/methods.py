@@ -62,7 +62,7 @@ def _straight_refine(planner: MotionPlanner, request: PlanRequest) -> Plan:
     """Trajectory optimisation seeded by a straight joint line to a plain IK goal."""
     q_goal = planner.ik.solve(request.q_start, request.goal.as_matrix(), IGNORE_SCENE).q
     T = planner.config.knots
-    seed = np.linspace(request.q_start, q_goal, T)
+    seed = np.linspace(request.q_start, q_goal, T, dtype=np.float64)
     dt = max(1.3 * uniform_dt(seed, 0.6, 0.6), 2.0 / (T - 1))
     return planner.refine_from(request, seed, dt)
 

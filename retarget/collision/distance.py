@@ -84,7 +84,7 @@ class CollisionModel:
         self.k_nearest = k_nearest
         self._tree_key: tuple[bytes, bytes] | None = None
         self._tree: cKDTree | None = None
-        self._tree_ids = np.zeros(0, dtype=np.intp)
+        self._tree_ids: NDArray[np.intp] = np.zeros(0, dtype=np.intp)
 
     def _world_tree(self) -> tuple[cKDTree | None, NDArray[np.intp]]:
         w = self.world

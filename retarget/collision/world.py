@@ -55,9 +55,9 @@ class WorldPool:
         """Obstacle spheres and boxes (group 0) plus each graspable object as its own group."""
         objects = dict(objects or {})
         groups = (OBSTACLES, *objects)
-        centers = [np.zeros((0, 3))]
-        radii = [np.zeros(0)]
-        group_ids = [np.zeros(0, dtype=np.intp)]
+        centers: list[NDArray[np.float64]] = [np.zeros((0, 3))]
+        radii: list[NDArray[np.float64]] = [np.zeros(0)]
+        group_ids: list[NDArray[np.intp]] = [np.zeros(0, dtype=np.intp)]
         if obstacle_centers is not None and len(obstacle_centers):
             oc = np.asarray(obstacle_centers, dtype=np.float64).reshape(-1, 3)
             orad = np.broadcast_to(np.asarray(obstacle_radii, dtype=np.float64), (len(oc),))
