@@ -139,13 +139,14 @@ class MotionPlanner:
         request: PlanRequest,
         ignore: tuple[str, ...] = (),
         steps: int = 16,
-        max_error_m: float = 0.005,
+        max_error_m: float = 0.01,
     ) -> Plan:
         """A straight TCP move to ``request.goal`` (approach, lift, place, retreat).
 
         Collision-aware IK along the line, warm-started point to point. The objects named in
-        ``ignore`` are left out (the one being grasped, or the support being placed on); the
-        table stand-off is kept unless ``"table"`` is in ``ignore``. Raises
+        ``ignore`` are left out (the one being grasped, or the support being placed on;
+        ``"obstacles"`` for the static ones); the table stand-off is kept unless ``"table"``
+        is in ``ignore``. Raises
         ``PlanningFailed('straight')`` when the line ends off the goal or collides.
         """
         times: dict[str, float] = {}

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import trimesh
 
 from demobridge_env.demo import Demo
 from demobridge_env.demo_io import check_objects, validate_demo
@@ -35,6 +36,7 @@ from demobridge_env.env import DemoBridgeEnv
 from demobridge_env.errors import DemoBridgeError
 from demobridge_env.pose import Pose
 from demobridge_env.robot import panda_constants as pc
+from retarget.collision.world import OBSTACLES
 from retarget.config import PlannerConfig
 from retarget.coordinator.checks import moved_objects, path_deviation_m, peak_tilt_rad
 from retarget.coordinator.config import CoordinatorConfig
@@ -42,14 +44,17 @@ from retarget.coordinator.demo_targets import DemoTargets, HoldTargets, demo_tar
 from retarget.coordinator.execute import GRIPPER_CLOSED, GRIPPER_OPEN, Executor
 from retarget.coordinator.paths import compose_path, thin, warp_path
 from retarget.coordinator.report import Attempt, RetargetReport
+from retarget.coordinator.support import hull_in_world, resting_pose
 from retarget.events.phases import extract_events
-from retarget.grasps import GraspCandidate, grasp_candidates
+from retarget.grasps import GraspCandidate, ObjectGeometry, grasp_candidates, object_geometry
 from retarget.planner import MotionPlanner
 from retarget.rollout import Rollout, RolloutRecorder
-from retarget.scene_world import build_world
+from retarget.scene_world import build_world, object_hull
 from retarget.types import TABLE, Attachment, Plan, PlanningFailed, PlanRequest
 
 UP = np.array([0.0, 0.0, 1.0])
+DIVERSE_ANGLE_RAD = np.deg2rad(30.0)
+DIVERSE_POSITION_M = 0.03
 
 
 class PhaseFailed(DemoBridgeError):
@@ -103,6 +108,8 @@ class Coordinator:
         self.graspable = tuple(o.name for o in self.compiled.spec.objects if o.graspable)
         self._specs = {o.name: o for o in self.compiled.spec.objects}
         self._planner: MotionPlanner | None = None
+        self._geometry: dict[str, ObjectGeometry] = {}
+        self._hulls: dict[str, trimesh.Trimesh] = {}
 
     # ------------------------------------------------------------------ entry point
     def run(self, demo: Demo, progress: Callable[[str], None] | None = None) -> RetargetResult:
@@ -239,18 +246,44 @@ class Coordinator:
             yield _Option("lower, open, retreat")
 
     def _candidates(self, hold: HoldTargets) -> list[GraspCandidate]:
+        """The ranked candidates, thinned so that each differs from every better one (by
+        ``DIVERSE_ANGLE_RAD`` in approach or ``DIVERSE_POSITION_M``): a failed grasp is then
+        retried with a genuinely different one, not its neighbour."""
         view = self.env.view
         t0 = time.perf_counter()
-        cands = grasp_candidates(
+        ranked = grasp_candidates(
             self._specs[hold.object_name],
             view.object_pose(hold.object_name),
             hold.T_world_tcp_at_contact,
             table_z=self.compiled.spec.table.height_m,
             seed=self.seed,
-            max_candidates=self.config.retries.grasp_candidates,
+            geometry=self._object_geometry(hold.object_name),
         )
+        chosen: list[GraspCandidate] = []
+        for cand in ranked:
+            T = cand.T_object_tcp.as_matrix()
+            if all(
+                np.linalg.norm(T[:3, 3] - c.T_object_tcp.position) > DIVERSE_POSITION_M
+                or np.arccos(np.clip(T[:3, 2] @ c.T_object_tcp.rotation_matrix()[:, 2], -1, 1))
+                > DIVERSE_ANGLE_RAD
+                for c in chosen
+            ):
+                chosen.append(cand)
+            if len(chosen) == self.config.retries.grasp_candidates:
+                break
         self._report.times_s["grasps"] = time.perf_counter() - t0
-        return cands
+        if not chosen:
+            where = np.round(view.object_position(hold.object_name), 3).tolist()
+            self._report.failure = (
+                f"grasp {hold.object_name}: no collision-free antipodal grasp of the "
+                f"{hold.object_name} at {where} m within the gripper's width"
+            )
+        return chosen
+
+    def _object_geometry(self, name: str) -> ObjectGeometry:
+        if name not in self._geometry:
+            self._geometry[name] = object_geometry(self._specs[name])
+        return self._geometry[name]
 
     # ------------------------------------------------------------------ planning helpers
     @property
@@ -343,7 +376,7 @@ class Coordinator:
         z0 = view.object_position(obj)[2]
         lifted = view.tcp_pose()
         lifted = Pose(lifted.position + cfg.lift_m * UP, lifted.quat_wxyz)
-        everything = (*self.graspable, TABLE)
+        everything = (*self.graspable, OBSTACLES, TABLE)
         self._move_straight(lifted, "grasp", attempt, Attachment(obj, T_tcp_object), everything)
         rise = view.object_position(obj)[2] - z0
         if not view.is_grasped(obj) or rise < checks.lift_ratio * cfg.lift_m:
@@ -355,6 +388,8 @@ class Coordinator:
         self._plans[f"grasp {obj}"] = plan
 
     def _place_pose(self, hold: HoldTargets, yaw_deg: float) -> Pose:
+        """The demonstrated place pose turned by ``yaw_deg`` and set on what is under it
+        (the demonstration's height is as noisy as its tracker; the scene's is exact)."""
         place = hold.T_world_object_place
         if yaw_deg:
             half = np.deg2rad(yaw_deg) / 2
@@ -362,7 +397,16 @@ class Coordinator:
                 place.position,
                 (Pose(quat_wxyz=np.array([np.cos(half), 0, 0, np.sin(half)])) @ place).quat_wxyz,
             )
-        return place
+        others = [n for n in self._specs if n != hold.object_name]
+        supports = [hull_in_world(self._hull(n), self.env.view.object_pose(n)) for n in others]
+        return resting_pose(
+            self._hull(hold.object_name), place, supports, self.compiled.spec.table.height_m
+        )
+
+    def _hull(self, name: str) -> trimesh.Trimesh:
+        if name not in self._hulls:
+            self._hulls[name] = object_hull(self.compiled, name)
+        return self._hulls[name]
 
     def _transport(self, hold: HoldTargets, option: _Option, attempt: Attempt) -> None:
         cfg, checks = self.config.motion, self.config.checks
@@ -439,7 +483,7 @@ class Coordinator:
         lowered = (
             Pose(place.position + cfg.place_drop_m * UP, place.quat_wxyz) @ T_tcp_object.inverse()
         )
-        everything = (*self.graspable, TABLE)
+        everything = (*self.graspable, OBSTACLES, TABLE)
         attach = Attachment(obj, T_tcp_object)
         self._move_straight(lowered, "release", attempt, attach, everything)
         self._exec.set_gripper(GRIPPER_OPEN, cfg.open_s, "release")

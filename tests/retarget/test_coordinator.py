@@ -8,16 +8,21 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from demobridge_env.env import DemoBridgeEnv
 from demobridge_env.errors import DemoBridgeError, InvalidDemoError
+from demobridge_env.pose import Pose
+from demobridge_env.scene.spec import ObjectSpec, PartSpec, SceneSpec
 from retarget.bench.tasks import ENV_KWARGS, TASK_ENV_IDS, task_env
 from retarget.coordinator.coordinator import Coordinator
 from retarget.coordinator.report import STAGES
+from retarget.hand_gripper import hand_to_gripper
 from retarget.rollout import replay
 from retarget.stages import rollout_stages
+from tasks.mug_on_plate import MugOnPlate
 from tasks.synthetic.demos import noisy_synthetic_demo as synthetic_demo
 
 FEASIBLE_SEED = 0
-INFEASIBLE_SEED = 7  # synthetic_demo marks this seed's demonstrated grasp as infeasible
+SIDE_GRASP_SEED = 3  # a side grasp, the hand coming in from the far (+x) side
 
 
 @pytest.fixture(scope="module")
@@ -76,18 +81,43 @@ def test_report_lists_every_attempt_with_an_outcome(feasible_run):
     assert report["stages"] == dict.fromkeys(STAGES, True)
 
 
+class WalledMugOnPlate(MugOnPlate):
+    """MugOnPlate with a static wall right where the demonstrated gripper comes from."""
+
+    def __init__(self, wall_xy: np.ndarray) -> None:
+        super().__init__()
+        self.wall_xy = wall_xy
+
+    def scene(self) -> SceneSpec:
+        base = super().scene()
+        wall = ObjectSpec(
+            name="wall",
+            parts=(PartSpec("box", (0.005, 0.07, 0.05), T_object_part=Pose([0.0, 0.0, 0.05])),),
+            T_world_object=Pose(np.append(self.wall_xy, 0.0)),
+            mass_kg=1.0,
+            graspable=False,
+        )
+        return replace(base, objects=(*base.objects, wall))
+
+
 @pytest.mark.slow
-def test_infeasible_demonstrated_grasp_backtracks_to_next_candidate(mug_env, judge_env):
-    demo, truth = synthetic_demo("mug_on_plate", INFEASIBLE_SEED)
-    assert truth.infeasible_grasp
-    result = _coordinator(mug_env, INFEASIBLE_SEED).run(demo)
+def test_infeasible_demonstrated_grasp_backtracks_to_next_candidate():
+    demo, truth = synthetic_demo("mug_on_plate", SIDE_GRASP_SEED)
+    assert truth.grasp_style == "side"
+    g = truth.grasp_frame["mug"]
+    T_tcp = hand_to_gripper(truth.demo.hand_keypoints[g : g + 1]).T_world_tcp[0]
+    approach_xy = T_tcp[:2, 2] / np.linalg.norm(T_tcp[:2, 2])
+    mug_xy = truth.demo.object_poses["mug"][g, :2]
+    # The demonstrated gripper would come in through where the wall now stands.
+    env = DemoBridgeEnv(WalledMugOnPlate(mug_xy - 0.09 * approach_xy), terminate_on_success=False)
+    result = Coordinator(env, "test/WalledMugOnPlate", seed=SIDE_GRASP_SEED).run(demo)
     grasps = [a for a in result.report.attempts if a.phase.startswith("grasp")]
     assert grasps[0].outcome in ("plan_failed", "check_failed"), result.report.summary()
     assert grasps[-1].outcome == "committed"
     assert "candidate 1 " in grasps[0].option and "candidate 1 " not in grasps[-1].option
     assert result.report.success, result.report.summary()
     # Nothing of the failed attempts is left in the rollout: it replays exactly.
-    agent, _ = replay(result.rollout, judge_env)
+    agent, _ = replay(result.rollout, env)
     assert np.abs(agent - result.rollout.agent_pos).max() < 1e-9
 
 
@@ -110,8 +140,8 @@ def test_failed_attempt_restores_the_exact_prior_state(mug_env):
 def test_unreachable_object_gives_a_structured_failure(mug_env):
     demo, _ = synthetic_demo("mug_on_plate", FEASIBLE_SEED)
     far = {k: v.copy() for k, v in demo.object_poses.items()}
-    far["mug"][:, 0] += 0.9  # the whole demonstration, 0.9 m beyond the robot's reach
-    shifted = replace(demo, object_poses=far, hand_keypoints=demo.hand_keypoints + [0.9, 0, 0])
+    far["mug"][:, 0] += 0.5  # the whole demonstration moved to the table's far edge
+    shifted = replace(demo, object_poses=far, hand_keypoints=demo.hand_keypoints + [0.5, 0, 0])
     coordinator = _coordinator(mug_env)
     result = coordinator.run(shifted)
     report = result.report
@@ -141,7 +171,7 @@ def test_demo_object_not_in_scene_is_rejected(mug_env):
     demo, _ = synthetic_demo("mug_on_plate", FEASIBLE_SEED)
     poses = {"teapot" if k == "mug" else k: v for k, v in demo.object_poses.items()}
     valid = {"teapot" if k == "mug" else k: v for k, v in demo.object_valid.items()}
-    with pytest.raises(InvalidDemoError, match="teapot.*not in the scene"):
+    with pytest.raises(InvalidDemoError, match=r"teapot.*not in the scene"):
         _coordinator(mug_env).run(replace(demo, object_poses=poses, object_valid=valid))
 
 
