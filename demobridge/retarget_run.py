@@ -14,8 +14,10 @@ from __future__ import annotations
 import json
 import os
 import tempfile
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any, cast
 
 import imageio.v2 as imageio
 import numpy as np
@@ -23,6 +25,7 @@ from tqdm import tqdm
 
 from demobridge_env.demo import Demo
 from demobridge_env.demo_io import load_demo
+from demobridge_env.env import DemoBridgeEnv
 from demobridge_env.errors import DemoBridgeError
 from demobridge_env.registration import make
 from retarget.bench.tasks import ENV_KWARGS, TASK_ENV_IDS, task_env
@@ -52,29 +55,38 @@ def retarget_demo(task: str, demo: Demo, seed: int = 0, progress: bool = True) -
     env = task_env(task)
     coordinator = Coordinator(env, TASK_ENV_IDS[task], env_kwargs=ENV_KWARGS, seed=seed)
     bar = tqdm(desc=f"retargeting {task}", unit=" attempt", disable=not progress)
+
+    def step(what: str) -> None:
+        bar.set_postfix_str(what)
+        bar.update()
+
     try:
-        return coordinator.run(
-            demo, progress=lambda what: (bar.set_postfix_str(what), bar.update())
-        )
+        return coordinator.run(demo, progress=step)
     finally:
         bar.close()
         env.close()
 
 
 def render_rollout(rollout: Rollout, path: Path, progress: bool = True) -> Path:
-    env = make(
-        rollout.env_id,
-        **rollout.env_kwargs,
-        render_mode="rgb_array",
-        render_camera=VIDEO_CAMERA,
-    ).unwrapped
+    env = cast(
+        DemoBridgeEnv,
+        make(
+            rollout.env_id,
+            **rollout.env_kwargs,
+            render_mode="rgb_array",
+            render_camera=VIDEO_CAMERA,
+        ).unwrapped,
+    )
     env.reset(seed=rollout.reset_seed, options=rollout.reset_options or None)
-    frames = []
+    frames: list[Any] = []
     for i in tqdm(
         range(rollout.num_steps + 1), desc="rendering", unit="frame", disable=not progress
     ):
         env.set_state(rollout.state(i))
-        frames.append(env.render())
+        frame = env.render()
+        if frame is None:
+            raise DemoBridgeError("the render env returned no frame")
+        frames.append(frame)
     env.close()
     _atomic_write(
         path,
@@ -85,7 +97,7 @@ def render_rollout(rollout: Rollout, path: Path, progress: bool = True) -> Path:
     return path
 
 
-def _atomic_write(path: Path, write) -> None:  # type: ignore[no-untyped-def]
+def _atomic_write(path: Path, write: Callable[[Path], object]) -> None:
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}-", suffix=path.suffix)
     os.close(fd)
     try:

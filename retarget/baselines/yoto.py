@@ -36,11 +36,14 @@ def run_yoto(
         q = ik.solve(q, tcp[f], None).q
         closed = 1.0 if g <= f < r else 0.0
         if k == 1:  # at the grasp: hold still while the gripper closes
-            qs.append(q), times.append(data.demo.t[f] - t0), grip.append(0.0)
-            qs.append(q), times.append(data.demo.t[f] - t0 + CLOSE_S), grip.append(1.0)
+            keys = [(q, data.demo.t[f] - t0, 0.0), (q, data.demo.t[f] - t0 + CLOSE_S, 1.0)]
             t0 -= CLOSE_S
-            continue
-        qs.append(q), times.append(data.demo.t[f] - t0), grip.append(closed)
+        else:
+            keys = [(q, data.demo.t[f] - t0, closed)]
+        for qk, tk, gk in keys:
+            qs.append(qk)
+            times.append(tk)
+            grip.append(gk)
     q_path, t = np.array(qs), np.array(times)
     dt = 0.05
     ts = np.arange(0.0, t[-1] + 1e-9, dt)

@@ -53,6 +53,9 @@ from retarget.scene_world import build_world, object_hull
 from retarget.types import TABLE, Attachment, Plan, PlanningFailed, PlanRequest
 
 UP = np.array([0.0, 0.0, 1.0])
+PLAN_POSITION_TOLERANCE_M = 0.01  # a plan ending farther from its goal is a failure
+PLAN_ORIENTATION_TOLERANCE_RAD = np.deg2rad(6.0)
+PLAN_VIOLATION_TOLERANCE_M = 0.003  # clearance shortfall allowed (the audit's 2 mm + slack)
 DIVERSE_ANGLE_RAD = np.deg2rad(30.0)
 DIVERSE_POSITION_M = 0.03
 
@@ -299,7 +302,20 @@ class Coordinator:
     def _plan(self, request: PlanRequest, attempt: Attempt) -> Plan:
         t0 = time.perf_counter()
         try:
-            return self.planner.plan(request)
+            plan = self.planner.plan(request)
+            if (
+                plan.endpoint_position_error_m > PLAN_POSITION_TOLERANCE_M
+                or plan.endpoint_orientation_error_rad > PLAN_ORIENTATION_TOLERANCE_RAD
+                or plan.max_violation_m > PLAN_VIOLATION_TOLERANCE_M
+            ):
+                raise PlanningFailed(
+                    "refine",
+                    f"the plan ends {plan.endpoint_position_error_m * 1e3:.0f} mm and "
+                    f"{np.rad2deg(plan.endpoint_orientation_error_rad):.0f} deg off its goal, "
+                    f"violating clearance by {plan.max_violation_m * 1e3:.1f} mm",
+                    plan.stage_times_s,
+                )
+            return plan
         finally:
             dt = time.perf_counter() - t0
             attempt.plan_time_s += dt

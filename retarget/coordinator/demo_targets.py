@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.ndimage import uniform_filter1d
 
 from demobridge_env.demo import Demo
 from demobridge_env.pose import Pose
@@ -20,6 +21,7 @@ from retarget.hand_gripper import HandGripperConfig, hand_to_gripper
 
 DWELL_MPS = 0.03  # a held object slower than this ...
 DWELL_RADPS = 0.3  # ... and turning slower than this ...
+DWELL_SMOOTH_FRAMES = 9
 DWELL_MIN_S = 0.4  # ... for this long, away from both ends of the hold, is a dwell (a pour)
 UPRIGHT_SNAP_RAD = np.deg2rad(20.0)  # resting poses tilted less than this are made upright
 POSE_WINDOW = 9  # frames a resting pose is estimated over
@@ -131,22 +133,30 @@ def initial_object_poses(
 
 
 def find_dwell(path: NDArray[np.float64], fps: float) -> tuple[int, int] | None:
-    """The longest pause of a held object ``path (N, 7)`` in its middle 80%, or None."""
+    """The longest pause of a held object ``path (N, 7)`` in its middle 80%, or None.
+
+    Speeds are read off a moving average over ``DWELL_SMOOTH_FRAMES`` frames, and turning
+    off the object's z axis, which a tracker's symmetric flips about that axis leave alone.
+    """
     n = len(path)
-    if n < 5:
+    if n < 2 * DWELL_SMOOTH_FRAMES:
         return None
-    speed = np.linalg.norm(np.gradient(path[:, :3], axis=0), axis=1) * fps
-    turn = quat_angle(path[1:, 3:], path[:-1, 3:]) * fps
-    turn = np.concatenate([turn[:1], np.maximum(turn[1:], turn[:-1]), turn[-1:]])
+    position = uniform_filter1d(path[:, :3], DWELL_SMOOTH_FRAMES, axis=0, mode="nearest")
+    z_axis = np.array([Pose.from_array(p).rotation_matrix()[:, 2] for p in path])
+    z_axis = uniform_filter1d(z_axis, DWELL_SMOOTH_FRAMES, axis=0, mode="nearest")
+    z_axis /= np.linalg.norm(z_axis, axis=1, keepdims=True)
+    speed = np.linalg.norm(np.gradient(position, axis=0), axis=1) * fps
+    turn = np.linalg.norm(np.gradient(z_axis, axis=0), axis=1) * fps
     slow = (speed < DWELL_MPS) & (turn < DWELL_RADPS)
-    slow[: int(0.1 * n)] = False
-    slow[n - int(0.1 * n) :] = False
+    edge = int(0.1 * n)
+    slow[:edge] = False
+    slow[n - edge :] = False
     best: tuple[int, int] | None = None
     start = None
-    for i, s in enumerate(np.append(slow, False)):
-        if s and start is None:
+    for i, still in enumerate(np.append(slow, False)):
+        if still and start is None:
             start = i
-        elif not s and start is not None:
+        elif not still and start is not None:
             if (i - start) / fps >= DWELL_MIN_S and (best is None or i - start > best[1] - best[0]):
                 best = (start, i - 1)
             start = None

@@ -16,7 +16,8 @@ from demobridge_env.pose import Pose
 def arc_parameter(positions: NDArray[np.float64]) -> NDArray[np.float64]:
     seg = np.linalg.norm(np.diff(positions, axis=0), axis=1)
     s = np.concatenate([[0.0], np.cumsum(seg)])
-    return s / s[-1] if s[-1] > 1e-9 else np.linspace(0.0, 1.0, len(positions))
+    out = s / s[-1] if s[-1] > 1e-9 else np.linspace(0.0, 1.0, len(positions))
+    return np.asarray(out, dtype=np.float64)
 
 
 def warp_path(path: NDArray[np.float64], start: Pose, end: Pose) -> NDArray[np.float64]:

@@ -38,7 +38,11 @@ def resting_pose(
 ) -> Pose:
     """``T_world_object`` moved vertically so the object sits ``drop_m`` above its support."""
     v = T_world_object.transform_points(held_hull_local.vertices)
-    bottom = v[v[:, 2] <= v[:, 2].min() + BOTTOM_BAND_M]
+    rim = v[v[:, 2] <= v[:, 2].min() + BOTTOM_BAND_M]
+    # The bottom face's interior too: a wide base rests on a narrower support's rim.
+    center = rim.mean(axis=0)
+    fractions = np.linspace(0.0, 1.0, 5)[:, None, None]
+    bottom = (center + fractions * (rim - center)).reshape(-1, 3)
     tops = np.full(len(bottom), floor_z)
     for hull in supports_world:
         tops = np.maximum(tops, top_under(hull, bottom[:, :2]))
