@@ -118,6 +118,25 @@ def _cmd_bench_tasks(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_generate(args: argparse.Namespace) -> int:
+    from demobridge.generate import generate
+
+    report = generate(
+        args.task,
+        args.demos,
+        args.seed,
+        Path(args.root),
+        args.repo_id or f"demobridge/{args.task}",
+        [c.strip() for c in args.cameras.split(",") if c.strip()],
+        demo_dir=Path(args.demo_dir) if args.demo_dir else None,
+        runs_dir=Path(args.runs) if args.runs else None,
+        resume=args.resume,
+        image_size=(args.image_size, args.image_size),
+    )
+    print(report.summary())
+    return 0 if report.exported else 1
+
+
 def _cmd_envs(args: argparse.Namespace) -> int:
     from demobridge_env import ENV_IDS
 
@@ -147,6 +166,21 @@ def build_parser() -> argparse.ArgumentParser:
     ret.add_argument("--out", required=True, help="run folder to write")
     ret.add_argument("--seed", type=int, default=0)
     ret.set_defaults(func=_cmd_retarget)
+
+    gen = sub.add_parser(
+        "generate", help="retarget N demonstrations and export the validated ones to LeRobot"
+    )
+    gen.add_argument("--task", required=True, help="mug_on_plate, cup_stack or pour_milk")
+    gen.add_argument("--demos", type=int, default=10)
+    gen.add_argument("--seed", type=int, default=0, help="synthetic demo seeds: seed*1000+i")
+    gen.add_argument("--root", required=True, help="the LeRobot dataset folder")
+    gen.add_argument("--repo-id", default=None, help="dataset name (default demobridge/TASK)")
+    gen.add_argument("--demo-dir", default=None, help="retarget the demo files here instead")
+    gen.add_argument("--runs", default=None, help="also write each run folder under this one")
+    gen.add_argument("--cameras", default="front", help="comma-separated cameras to render")
+    gen.add_argument("--image-size", type=int, default=224)
+    gen.add_argument("--resume", action="store_true", help="append to an existing dataset")
+    gen.set_defaults(func=_cmd_generate)
 
     envs = sub.add_parser("envs", help="list the registered env ids")
     envs.set_defaults(func=_cmd_envs)
