@@ -11,6 +11,8 @@ motion:
   open_s: 0.5
   settle_s: 0.3           # hold the last target after each move
   straight_speed_mps: 0.1
+  velocity_scale: 0.5     # plans are re-timed knot by knot within these fractions of the
+  acceleration_scale: 0.5 # Panda's joint velocity and acceleration limits
 checks:
   reach_position_m: 0.012 # TCP vs the grasp pose after the approach
   disturb_m: 0.015        # how far the approach may nudge the grasp object

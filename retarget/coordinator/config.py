@@ -31,9 +31,14 @@ class MotionConfig:
     open_s: float = 0.5
     settle_s: float = 0.3  # hold the last target after a move so the servos catch up
     straight_speed_mps: float = 0.1  # TCP speed of straight moves
+    velocity_scale: float = 0.5  # executed plans keep within these fractions of the limits
+    acceleration_scale: float = 0.5
 
     def __post_init__(self) -> None:
         _check_positive(self, "motion")
+        for name in ("velocity_scale", "acceleration_scale"):
+            if getattr(self, name) > 1:
+                raise ValueError(f"motion.{name} must be in (0, 1], got {getattr(self, name)}")
 
 
 @dataclass(frozen=True)

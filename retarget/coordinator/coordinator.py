@@ -445,7 +445,9 @@ class Coordinator:
         reference_points = []
         for leg_path, leg_goal, pause_s in legs:
             obj_reference = warp_path(leg_path, view.object_pose(obj), leg_goal)
-            reference_points.append(obj_reference[:, :3])
+            # Compared at the grasp point: a long object's origin swings with any small
+            # rotation of the hand, the point in the hand does not.
+            reference_points.append(compose_path(obj_reference, T_object_tcp)[:, :3])
             reference = (
                 thin(compose_path(obj_reference, T_object_tcp)) if option.follow_demo else None
             )
@@ -464,7 +466,14 @@ class Coordinator:
                 self._exec.hold(pause_s, "transport")
             if not view.is_grasped(obj):
                 raise PhaseFailed(f"the {obj} slipped out of the gripper during transport", "grasp")
-        executed = self._exec.recorder.object_positions(obj, mark)
+        executed_poses = np.concatenate(
+            [
+                self._exec.recorder.object_positions(obj, mark),
+                self._exec.recorder.object_quats(obj, mark),
+            ],
+            axis=1,
+        )
+        executed = compose_path(executed_poses, T_object_tcp)[:, :3]
         if option.follow_demo:
             deviation = path_deviation_m(np.concatenate(reference_points), executed)
             if deviation > checks.follow_position_m:

@@ -3,7 +3,7 @@ settling, and checkpoints that restore the env, the recorder and the commanded t
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
@@ -11,6 +11,7 @@ from numpy.typing import NDArray
 from demobridge_env.env import EnvState
 from retarget.coordinator.config import MotionConfig
 from retarget.rollout import RolloutRecorder
+from retarget.timing import knot_times
 from retarget.types import Plan
 
 GRIPPER_OPEN, GRIPPER_CLOSED = 0.0, 1.0
@@ -55,10 +56,14 @@ class Executor:
         return steps
 
     def follow(self, plan: Plan, phase: str, min_duration_s: float = 0.0) -> int:
-        """Track ``plan`` (stretched to at least ``min_duration_s``), then settle."""
-        if plan.duration_s < min_duration_s:
-            plan = replace(plan, dt=min_duration_s / max(len(plan.q) - 1, 1))
-        targets = plan.resample(self.env.control_dt)[1:]
+        """Track ``plan``, re-timed knot by knot within the scaled limits (and stretched to
+        at least ``min_duration_s``), then settle."""
+        t = knot_times(plan.q, self.config.velocity_scale, self.config.acceleration_scale)
+        if t[-1] < min_duration_s:
+            t = t * (min_duration_s / max(t[-1], 1e-9))
+        ts = np.arange(self.env.control_dt, t[-1] + self.env.control_dt, self.env.control_dt)
+        ts = np.minimum(ts, t[-1])
+        targets = np.stack([np.interp(ts, t, plan.q[:, j]) for j in range(7)], axis=1)
         for q in targets:
             self._step(q, phase)
         return len(targets) + self.hold(self.config.settle_s, phase)

@@ -73,7 +73,10 @@ class RetargetReport:
         ]
         for a in self.attempts:
             why = f" - {a.reason}" if a.reason else ""
-            lines.append(f"  #{a.number:<2d} {a.phase:<22s} {a.option:<40s} {a.outcome}{why}")
+            lines.append(
+                f"  #{a.number:<2d} {a.phase:<22s} {a.option:<40s} {a.steps:>4d} steps  "
+                f"{a.outcome}{why}"
+            )
         if self.failure:
             lines.append(f"  failure: {self.failure}")
         return "\n".join(lines)
