@@ -134,6 +134,7 @@ def write_run(result: RetargetResult, run_dir: Path, video: bool = True) -> RunF
 def run_retarget(
     task: str, demo_path: Path, run_dir: Path, seed: int = 0
 ) -> tuple[RetargetResult, RunFiles]:
+    check_task(task)  # before reading the demo: a typo in --task is the cheaper error
     demo = load_demo(demo_path)
     result = retarget_demo(task, demo, seed)
     return result, write_run(result, run_dir)
