@@ -26,7 +26,8 @@ from retarget.collision.world import ObjectSpheres, WorldPool
 
 SPHERE_RADIUS_M = 0.01  # largest sphere radius on a graspable object's hull
 SPHERE_SPACING = 0.8  # no two sphere feet closer than this many radii; every surface point
-# then lies within 0.8 r of a foot, so the union of spheres dips at most 0.28 r inside the hull
+# then lies within 0.8 r of a foot, so on a face (a radius clear of its edges) the union of
+# spheres dips at most 0.28 r inside the hull; edges and corners are rounded off by r
 MAX_OBJECT_SPHERES = 120  # fits the robot's attachment slot
 _RING = 16  # points per circle when a round geom is turned into hull points
 
@@ -109,7 +110,25 @@ def hull_spheres(
         spacing = max(SPHERE_SPACING * r, 1.15 * spacing)
         keep = _thin(points, spacing)
     centers = points[keep] - r * hull.face_normals[faces[keep]]
-    return np.asarray(centers, dtype=np.float64), np.full(len(keep), r)
+    return _inside(hull, np.asarray(centers, dtype=np.float64), r), np.full(len(keep), r)
+
+
+def _inside(hull: trimesh.Trimesh, centers: NDArray[np.float64], r: float) -> NDArray[np.float64]:
+    """``centers`` pushed in until every sphere of radius ``r`` is inside all face planes.
+
+    Inset along its own face's normal only, a sphere whose foot is near an edge pokes out
+    of the neighbouring face by up to ``r``; each step moves it off the worst such plane."""
+    n = hull.face_normals
+    limit = np.einsum("ij,ij->i", n, hull.triangles[:, 0]) - r
+    rows = np.arange(len(centers))
+    for _ in range(50):
+        excess = centers @ n.T - limit  # (K, F), > 0: the sphere crosses that plane
+        worst = excess.argmax(axis=1)
+        over = excess[rows, worst]
+        if over.max(initial=0.0) <= 1e-12:
+            break
+        centers = centers - np.maximum(over, 0.0)[:, None] * n[worst]
+    return centers
 
 
 def _thin(points: NDArray[np.float64], spacing: float) -> NDArray[np.intp]:
