@@ -25,5 +25,6 @@ checks:
 retries:
   grasp_candidates: 6     # ranked grasp candidates, tried in order
   goal_only_candidates: 2 # then the best ones again without the demonstrated path
-  place_yaw_offsets_deg: [0.0, 30.0, -30.0, 60.0, -60.0, 90.0, -90.0]  # looser tracking
+  pause_raise_m: [0.03, 0.06]  # looser tracking: a demonstrated pause (a pour) raised
+  place_yaw_offsets_deg: [30.0, -30.0, 60.0, -60.0, 90.0, -90.0]  # looser: other headings
   max_attempts: 40        # planned-and-executed attempts over the whole demonstration

@@ -66,7 +66,8 @@ class RetryConfig:
 
     grasp_candidates: int = 6  # ranked grasp candidates tried
     goal_only_candidates: int = 2  # best candidates retried without the demonstrated path
-    place_yaw_offsets_deg: tuple[float, ...] = (0.0, 30.0, -30.0, 60.0, -60.0, 90.0, -90.0)
+    pause_raise_m: tuple[float, ...] = (0.03, 0.06)  # a demonstrated pause (a pour), raised
+    place_yaw_offsets_deg: tuple[float, ...] = (30.0, -30.0, 60.0, -60.0, 90.0, -90.0)
     max_attempts: int = 40  # every planned-and-executed attempt counts
 
     def __post_init__(self) -> None:
@@ -77,8 +78,8 @@ class RetryConfig:
             raise ValueError(
                 f"retries.goal_only_candidates must be >= 0, got {self.goal_only_candidates}"
             )
-        if not self.place_yaw_offsets_deg:
-            raise ValueError("retries.place_yaw_offsets_deg needs at least one angle (0)")
+        object.__setattr__(self, "pause_raise_m", tuple(self.pause_raise_m))
+        object.__setattr__(self, "place_yaw_offsets_deg", tuple(self.place_yaw_offsets_deg))
 
 
 @dataclass(frozen=True)

@@ -82,10 +82,15 @@ class _Option:
     candidate: GraspCandidate | None = None
     follow_demo: bool = True
     yaw_deg: float = 0.0
+    pause_raise_m: float = 0.0
 
 
 class _AttemptBudgetExhausted(DemoBridgeError):
     pass
+
+
+class _Repeat(DemoBridgeError):
+    """This option would plan a leg that already failed from the same state."""
 
 
 class Coordinator:
@@ -159,10 +164,13 @@ class Coordinator:
         self._plans: dict[str, Plan] = {}
         self._progress = progress
         self._plan_time = 0.0
+        self._failed_legs: set[tuple[object, ...]] = set()
         t0 = time.perf_counter()
         try:
             report.success = self._search(list(self._phases(targets)), 0)
-            if not report.success and report.failure is None:
+            if report.success:
+                report.failure = None  # earlier dead ends were recovered from
+            elif report.failure is None:
                 report.failure = "every option of every phase failed (see the attempts)"
         except _AttemptBudgetExhausted as exc:
             report.success = False
@@ -202,6 +210,10 @@ class Coordinator:
             mark = len(self._exec.recorder)
             try:
                 getattr(self, f"_{phase}")(hold, option, attempt)
+            except _Repeat:
+                self._report.attempts.pop()  # not a new attempt: skip it
+                self._exec.restore(cp)
+                continue
             except PlanningFailed as exc:
                 attempt.outcome, attempt.reason = "plan_failed", str(exc)
             except PhaseFailed as exc:
@@ -243,8 +255,17 @@ class Coordinator:
                 yield _Option(f"candidate {k + 1} of {n}, goal only", c, follow_demo=False)
         elif phase == "transport":
             yield _Option("demonstrated path")
+            yield _Option("goal only", follow_demo=False)
+            if hold.dwell is not None:  # looser: pause higher above what is under it
+                for dz in retries.pause_raise_m:
+                    yield _Option(
+                        f"goal only, pause {dz * 100:+.0f} cm", follow_demo=False, pause_raise_m=dz
+                    )
             for yaw in retries.place_yaw_offsets_deg:
-                yield _Option(f"goal only, heading {yaw:+.0f} deg", follow_demo=False, yaw_deg=yaw)
+                if yaw:  # looser: put the object down at another heading
+                    yield _Option(
+                        f"goal only, heading {yaw:+.0f} deg", follow_demo=False, yaw_deg=yaw
+                    )
         else:
             yield _Option("lower, open, retreat")
 
@@ -440,6 +461,7 @@ class Coordinator:
         else:  # go to the pause, keep still as long as the demonstration did, go on
             d0, d1 = hold.dwell
             pause = robust_pose(path[d0 : d1 + 1])
+            pause = Pose(pause.position + option.pause_raise_m * UP, pause.quat_wxyz)
             legs = [(path[: d0 + 1], pause, hold.dwell_s), (path[d1:], preplace, 0.0)]
         mark = len(self._exec.recorder)
         reference_points = []
@@ -460,7 +482,17 @@ class Coordinator:
                 seed=self.seed,
             )
             self._sync_world()
-            plan = self._plan(request, attempt)
+            # A leg that failed from this very state is not planned again: with the same
+            # reference, or at all when no seat could be found for its goal.
+            goal_key = (len(self._exec.recorder), tuple(np.round(request.goal.as_array(), 4)))
+            key = (*goal_key, request.reference is not None)
+            if key in self._failed_legs or goal_key in self._failed_legs:
+                raise _Repeat()
+            try:
+                plan = self._plan(request, attempt)
+            except PlanningFailed as exc:
+                self._failed_legs.add(goal_key if exc.stage == "seat_ik" else key)
+                raise
             self._exec.follow(plan, "transport")
             if pause_s:
                 self._exec.hold(pause_s, "transport")
