@@ -67,6 +67,7 @@ class RetryConfig:
     grasp_candidates: int = 6  # ranked grasp candidates tried
     goal_only_candidates: int = 2  # best candidates retried without the demonstrated path
     pause_raise_m: tuple[float, ...] = (0.03, 0.06)  # a demonstrated pause (a pour), raised
+    pause_untilt_deg: tuple[float, ...] = (15.0,)  # ... or tilted less about its top
     place_yaw_offsets_deg: tuple[float, ...] = (30.0, -30.0, 60.0, -60.0, 90.0, -90.0)
     max_attempts: int = 40  # every planned-and-executed attempt counts
 
@@ -79,6 +80,7 @@ class RetryConfig:
                 f"retries.goal_only_candidates must be >= 0, got {self.goal_only_candidates}"
             )
         object.__setattr__(self, "pause_raise_m", tuple(self.pause_raise_m))
+        object.__setattr__(self, "pause_untilt_deg", tuple(self.pause_untilt_deg))
         object.__setattr__(self, "place_yaw_offsets_deg", tuple(self.place_yaw_offsets_deg))
 
 

@@ -83,6 +83,7 @@ class _Option:
     follow_demo: bool = True
     yaw_deg: float = 0.0
     pause_raise_m: float = 0.0
+    pause_untilt_deg: float = 0.0
 
 
 class _AttemptBudgetExhausted(DemoBridgeError):
@@ -261,6 +262,14 @@ class Coordinator:
                     yield _Option(
                         f"goal only, pause {dz * 100:+.0f} cm", follow_demo=False, pause_raise_m=dz
                     )
+                for deg in retries.pause_untilt_deg:
+                    for dz in (0.0, *retries.pause_raise_m):
+                        yield _Option(
+                            f"goal only, pause {deg:.0f} deg less tilted {dz * 100:+.0f} cm",
+                            follow_demo=False,
+                            pause_raise_m=dz,
+                            pause_untilt_deg=deg,
+                        )
             for yaw in retries.place_yaw_offsets_deg:
                 if yaw:  # looser: put the object down at another heading
                     yield _Option(
@@ -440,6 +449,23 @@ class Coordinator:
             self._hull(hold.object_name), place, supports, self.compiled.spec.table.height_m
         )
 
+    def _untilted(self, name: str, pose: Pose, degrees: float) -> Pose:
+        """``pose`` tilted ``degrees`` less, turning about the top of the object (a spout)
+        so that the top stays where it was."""
+        if not degrees:
+            return pose
+        z = pose.rotation_matrix()[:, 2]
+        axis = np.cross(z, UP)
+        if np.linalg.norm(axis) < 1e-6:
+            return pose
+        axis /= np.linalg.norm(axis)
+        half = np.deg2rad(degrees) / 2
+        turn = Pose(quat_wxyz=np.concatenate([[np.cos(half)], np.sin(half) * axis]))
+        top_local = np.array([[0.0, 0.0, float(self._hull(name).vertices[:, 2].max())]])
+        top = pose.transform_points(top_local)[0]
+        rotated = turn @ Pose(np.zeros(3), pose.quat_wxyz)
+        return Pose(top - rotated.transform_points(top_local)[0], rotated.quat_wxyz)
+
     def _hull(self, name: str) -> trimesh.Trimesh:
         if name not in self._hulls:
             self._hulls[name] = object_hull(self.compiled, name)
@@ -460,7 +486,7 @@ class Coordinator:
             legs = [(path, preplace, 0.0)]
         else:  # go to the pause, keep still as long as the demonstration did, go on
             d0, d1 = hold.dwell
-            pause = robust_pose(path[d0 : d1 + 1])
+            pause = self._untilted(obj, robust_pose(path[d0 : d1 + 1]), option.pause_untilt_deg)
             pause = Pose(pause.position + option.pause_raise_m * UP, pause.quat_wxyz)
             legs = [(path[: d0 + 1], pause, hold.dwell_s), (path[d1:], preplace, 0.0)]
         mark = len(self._exec.recorder)
