@@ -187,3 +187,15 @@ def test_demo_without_a_grasp_is_rejected(mug_env):
     still = {k: np.repeat(v[:1], demo.num_frames, axis=0) for k, v in demo.object_poses.items()}
     with pytest.raises(DemoBridgeError, match="no grasp found"):
         _coordinator(mug_env).run(replace(demo, object_poses=still))
+
+
+def test_a_less_tilted_pause_keeps_the_object_top_in_place(mug_env):
+    from retarget.coordinator.demo_targets import tilt_rad
+
+    coordinator = _coordinator(mug_env)
+    half = np.deg2rad(100.0) / 2  # tipped 100 deg about x, as in a pour
+    pose = Pose(np.array([0.5, 0.0, 0.2]), np.array([np.cos(half), np.sin(half), 0.0, 0.0]))
+    less = coordinator._untilted("mug", pose, 15.0)
+    top = np.array([[0.0, 0.0, coordinator._hull("mug").vertices[:, 2].max()]])
+    assert np.allclose(pose.transform_points(top), less.transform_points(top), atol=1e-9)
+    assert np.isclose(np.rad2deg(tilt_rad(pose) - tilt_rad(less)), 15.0, atol=1e-6)
