@@ -64,7 +64,8 @@ class SceneView:
     def gripper_opening_m(self) -> float:
         return float(np.sum(self.data.qpos[self._finger_qpos]))
 
-    def _contact_bodies(self) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    def contact_bodies(self) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+        """The two bodies of every active contact, as arrays of body ids."""
         n = self.data.ncon
         geom = self.data.contact.geom[:n]
         return self.model.geom_bodyid[geom[:, 0]], self.model.geom_bodyid[geom[:, 1]]
@@ -72,13 +73,13 @@ class SceneView:
     def in_contact(self, name_a: str, name_b: str) -> bool:
         """Whether any geom of object ``name_a`` touches any geom of object ``name_b``."""
         a, b = self._body_id(name_a), self._body_id(name_b)
-        b1, b2 = self._contact_bodies()
+        b1, b2 = self.contact_bodies()
         return bool(np.any(((b1 == a) & (b2 == b)) | ((b1 == b) & (b2 == a))))
 
     def fingers_touch(self, name: str) -> bool:
         """Whether either finger touches the object."""
         obj = self._body_id(name)
-        b1, b2 = self._contact_bodies()
+        b1, b2 = self.contact_bodies()
         fingers = self._finger_bodies
         return bool(
             np.any(((b1 == obj) & np.isin(b2, fingers)) | ((b2 == obj) & np.isin(b1, fingers)))
@@ -87,6 +88,6 @@ class SceneView:
     def is_grasped(self, name: str) -> bool:
         """Both fingers touch the object."""
         obj = self._body_id(name)
-        b1, b2 = self._contact_bodies()
+        b1, b2 = self.contact_bodies()
         other = np.concatenate([b2[b1 == obj], b1[b2 == obj]])
         return bool(all(np.any(other == f) for f in self._finger_bodies))

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from demobridge_env.scene.compiler import TABLE_BODY_NAME
 from demobridge_env.scene_view import SceneView
 
 
@@ -20,6 +21,23 @@ def moved_objects(
         if d > tolerance_m:
             moved.append(f"the {name} by {d * 1e3:.0f} mm")
     return ", ".join(moved)
+
+
+def unplanned_contacts(view: SceneView, held: str) -> list[str]:
+    """The objects other than ``held`` that the robot or the held object is touching."""
+    compiled = view.compiled
+    bodies = compiled.object_body_ids
+    held_body = bodies[held]
+    scenery = {0, view.model.body(TABLE_BODY_NAME).id, *bodies.values()}
+    b1, b2 = view.contact_bodies()
+    touched = []
+    for name, body in bodies.items():
+        if name == held:
+            continue
+        partner = np.concatenate([b2[b1 == body], b1[b2 == body]])
+        if np.any((partner == held_body) | ~np.isin(partner, list(scenery))):
+            touched.append(name)
+    return touched
 
 
 def path_deviation_m(reference: NDArray[np.float64], executed: NDArray[np.float64]) -> float:

@@ -38,7 +38,12 @@ from demobridge_env.pose import Pose
 from demobridge_env.robot import panda_constants as pc
 from retarget.collision.world import OBSTACLES
 from retarget.config import PlannerConfig
-from retarget.coordinator.checks import moved_objects, path_deviation_m, peak_tilt_rad
+from retarget.coordinator.checks import (
+    moved_objects,
+    path_deviation_m,
+    peak_tilt_rad,
+    unplanned_contacts,
+)
 from retarget.coordinator.config import CoordinatorConfig
 from retarget.coordinator.demo_targets import DemoTargets, HoldTargets, demo_targets, robust_pose
 from retarget.coordinator.execute import GRIPPER_CLOSED, GRIPPER_OPEN, Executor
@@ -375,6 +380,13 @@ class Coordinator:
         length = float(np.linalg.norm(goal.position - self.env.view.tcp_pose().position))
         self._exec.follow(plan, phase, length / self.config.motion.straight_speed_mps)
 
+    def _contact_incident(self, held: str) -> str | None:
+        touched = unplanned_contacts(self.env.view, held)
+        if not touched:
+            return None
+        t = self.env.view.time_s
+        return f"unplanned contact with the {', '.join(touched)} at t={t:.2f} s"
+
     def _others_still(self, before: dict[str, np.ndarray], held: str, stage: str | None) -> None:
         moved = moved_objects(self.env.view, before, self.config.checks.neighbour_moved_m, held)
         if moved:
@@ -519,7 +531,10 @@ class Coordinator:
             except PlanningFailed as exc:
                 self._failed_legs.add(goal_key if exc.stage == "seat_ik" else key)
                 raise
-            self._exec.follow(plan, "transport")
+            self._exec.incident = None
+            self._exec.follow(plan, "transport", watch=lambda: self._contact_incident(obj))
+            if self._exec.incident:
+                raise PhaseFailed(self._exec.incident, "grasp")
             if pause_s:
                 self._exec.hold(pause_s, "transport")
             if not view.is_grasped(obj):

@@ -3,6 +3,7 @@ settling, and checkpoints that restore the env, the recorder and the commanded t
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -32,6 +33,7 @@ class Executor:
         self.config = config
         self.q_target = self.env.robot_q()
         self.gripper = GRIPPER_OPEN
+        self.incident: str | None = None
 
     def checkpoint(self) -> Checkpoint:
         return Checkpoint(
@@ -55,9 +57,16 @@ class Executor:
             self._step(self.q_target, phase)
         return steps
 
-    def follow(self, plan: Plan, phase: str, min_duration_s: float = 0.0) -> int:
+    def follow(
+        self,
+        plan: Plan,
+        phase: str,
+        min_duration_s: float = 0.0,
+        watch: Callable[[], str | None] | None = None,
+    ) -> int:
         """Track ``plan``, re-timed knot by knot within the scaled limits (and stretched to
-        at least ``min_duration_s``), then settle."""
+        at least ``min_duration_s``), then settle. ``watch`` runs after every step; the first
+        text it returns is kept in ``self.incident``."""
         t = knot_times(plan.q, self.config.velocity_scale, self.config.acceleration_scale)
         if t[-1] < min_duration_s:
             t = t * (min_duration_s / max(t[-1], 1e-9))
@@ -66,6 +75,8 @@ class Executor:
         targets = np.stack([np.interp(ts, t, plan.q[:, j]) for j in range(7)], axis=1)
         for q in targets:
             self._step(q, phase)
+            if watch is not None and self.incident is None:
+                self.incident = watch()
         return len(targets) + self.hold(self.config.settle_s, phase)
 
     def set_gripper(self, command: float, seconds: float, phase: str) -> int:
