@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
 from demobridge_env.demo import Demo
 from demobridge_env.env import DemoBridgeEnv
-from demobridge_env.robot import panda_constants as pc
 from retarget.collision.distance import Clearances, CollisionModel
 from retarget.collision.robot import RobotSpheres
 from retarget.collision.world import WorldPool
@@ -75,8 +74,4 @@ def execute_open_loop(
         rec.step(np.append(qi, float(gi)), method)
     for _ in range(round(2.0 / env.control_dt)):  # let the scene come to rest
         rec.step(np.append(q[-1], float(g[-1])), method)
-    return replace(rec.build(validated=False, provenance={"method": method}))
-
-
-def home_to(ik: CollisionAwareIk, T_first: NDArray[np.float64]) -> NDArray[np.float64]:
-    return ik.solve(pc.Q_HOME, T_first, None).q
+    return rec.build(validated=False, provenance={"method": method})

@@ -58,7 +58,6 @@ def path_deviation_m(reference: NDArray[np.float64], executed: NDArray[np.float6
 
 def peak_tilt_rad(quats_wxyz: NDArray[np.float64]) -> float:
     """The largest angle between an object's z axis and the vertical over ``(N, 4)`` rows."""
-    w, x, y = quats_wxyz[:, 0], quats_wxyz[:, 1], quats_wxyz[:, 2]
+    x, y = quats_wxyz[:, 1], quats_wxyz[:, 2]
     z_z = 1.0 - 2.0 * (x * x + y * y)  # R[2, 2] of each rotation
-    del w
     return float(np.arccos(np.clip(z_z, -1.0, 1.0)).max())

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
@@ -56,6 +56,7 @@ from retarget.planner import MotionPlanner
 from retarget.rollout import Rollout, RolloutRecorder
 from retarget.scene_world import build_world, object_hull
 from retarget.types import TABLE, Attachment, Plan, PlanningFailed, PlanRequest
+from tasks.common import yaw_pose
 
 UP = np.array([0.0, 0.0, 1.0])
 PLAN_POSITION_TOLERANCE_M = 0.01  # a plan ending farther from its goal is a failure
@@ -160,11 +161,14 @@ class Coordinator:
             reset_seed=self.seed,
             reset_options=options,
         )
-        poses = {n: self.env.view.object_pose(n) for n in self.graspable}
-        world = build_world(self.compiled, poses)
-        self._planner = MotionPlanner(
-            world, self.compiled.spec.robot.T_world_base, self.planner_config
-        )
+        if self._planner is None:  # one planner (and OSQP problem) per scene, reused
+            poses = {n: self.env.view.object_pose(n) for n in self.graspable}
+            world = build_world(self.compiled, poses)
+            self._planner = MotionPlanner(
+                world, self.compiled.spec.robot.T_world_base, self.planner_config
+            )
+        else:
+            self._sync_world()
         self._exec = Executor(recorder, self.config.motion)
         self._report = report
         self._plans: dict[str, Plan] = {}
@@ -193,8 +197,8 @@ class Coordinator:
             provenance={
                 "demo_source": demo.source,
                 "seed": self.seed,
-                "planner_config": _as_dict(self.planner_config),
-                "coordinator_config": _as_dict(self.config),
+                "planner_config": asdict(self.planner_config),
+                "coordinator_config": asdict(self.config),
             },
         )
         return RetargetResult(rollout, report, dict(self._plans))
@@ -450,11 +454,8 @@ class Coordinator:
         (the demonstration's height is as noisy as its tracker; the scene's is exact)."""
         place = hold.T_world_object_place
         if yaw_deg:
-            half = np.deg2rad(yaw_deg) / 2
-            place = Pose(
-                place.position,
-                (Pose(quat_wxyz=np.array([np.cos(half), 0, 0, np.sin(half)])) @ place).quat_wxyz,
-            )
+            turn = yaw_pose(0.0, 0.0, 0.0, np.deg2rad(yaw_deg))
+            place = Pose(place.position, (turn @ place).quat_wxyz)
         others = [n for n in self._specs if n != hold.object_name]
         supports = [hull_in_world(self._hull(n), self.env.view.object_pose(n)) for n in others]
         return resting_pose(
@@ -609,9 +610,3 @@ class Coordinator:
                 "transport",
             )
         attempt.stage = "place"
-
-
-def _as_dict(config: Any) -> dict[str, Any]:
-    from dataclasses import asdict
-
-    return asdict(config)

@@ -18,6 +18,7 @@ from demobridge_env.demo import Demo
 from demobridge_env.pose import Pose
 from retarget.events.phases import Events
 from retarget.hand_gripper import HandGripperConfig, hand_to_gripper
+from tasks.common import yaw_pose
 
 DWELL_MPS = 0.03  # a held object slower than this ...
 DWELL_RADPS = 0.3  # ... and turning slower than this ...
@@ -51,7 +52,8 @@ def upright(pose: Pose) -> Pose:
         yaw = float(np.arctan2(R[1, 0], R[0, 0]))
     else:
         yaw = float(np.arctan2(R[1, 1], R[0, 1])) - np.pi / 2
-    return Pose(pose.position.copy(), np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)]))
+    x, y, z = pose.position
+    return yaw_pose(float(x), float(y), float(z), yaw)
 
 
 def resting_pose(poses: NDArray[np.float64]) -> Pose:
