@@ -49,6 +49,7 @@ class EnvState:
     physics: NDArray[np.float64]
     success_held_s: float
     elapsed_steps: int
+    task_memory: tuple[float, ...] = ()  # ``Task.memory()``; empty: a fresh episode
 
 
 class DemoBridgeEnv(gym.Env[dict[str, Any], NDArray[np.float32]]):
@@ -228,7 +229,8 @@ class DemoBridgeEnv(gym.Env[dict[str, Any], NDArray[np.float32]]):
         self._success_held_s = -1.0  # < 0: the success condition does not hold
         self._elapsed_steps = 0
         self._has_reset = True
-        success = self._update_success()
+        self.task_spec.reset_memory()
+        success = self._update_success(0.0)
         return self._observation(), self._info(success)
 
     def step(
@@ -246,7 +248,7 @@ class DemoBridgeEnv(gym.Env[dict[str, Any], NDArray[np.float32]]):
                 "the last action may have driven the arm into an impossible contact"
             )
         self._elapsed_steps += 1
-        success = self._update_success()
+        success = self._update_success(self.control_dt)
         terminated = bool(success and self.terminate_on_success)
         return self._observation(), float(success), terminated, False, self._info(success)
 
@@ -276,7 +278,7 @@ class DemoBridgeEnv(gym.Env[dict[str, Any], NDArray[np.float32]]):
         size = mujoco.mj_stateSize(self.model, STATE_SPEC)
         physics = np.empty(size)
         mujoco.mj_getState(self.model, self.data, physics, STATE_SPEC)
-        return EnvState(physics, self._success_held_s, self._elapsed_steps)
+        return EnvState(physics, self._success_held_s, self._elapsed_steps, self.task_spec.memory())
 
     def set_state(self, state: EnvState) -> None:
         expected = mujoco.mj_stateSize(self.model, STATE_SPEC)
@@ -289,6 +291,10 @@ class DemoBridgeEnv(gym.Env[dict[str, Any], NDArray[np.float32]]):
         mujoco.mj_forward(self.model, self.data)
         self._success_held_s = state.success_held_s
         self._elapsed_steps = state.elapsed_steps
+        if state.task_memory:
+            self.task_spec.restore_memory(tuple(state.task_memory))
+        else:
+            self.task_spec.reset_memory()
         self._has_reset = True
 
     # ------------------------------------------------------------------ internals
@@ -318,12 +324,13 @@ class DemoBridgeEnv(gym.Env[dict[str, Any], NDArray[np.float32]]):
             raise InvalidActionError(f"action has non-finite values at indices {bad}: {act}")
         return np.clip(act, self._action_low, self._action_high)
 
-    def _update_success(self) -> bool:
+    def _update_success(self, dt: float) -> bool:
         """Evaluate the task's condition and how long it has held without a break.
 
         The hold time counts from the first step the condition is observed, so a 1 s hold at
         20 Hz needs 21 consecutive observations.
         """
+        self.task_spec.observe(self.view, dt)
         holds = self.task_spec.success_condition(self.view)
         if not holds:
             self._success_held_s = -1.0

@@ -22,7 +22,7 @@ ENV_IDS: dict[str, tuple[str, int]] = {
     "demobridge/MugOnPlate-v0": ("tasks.mug_on_plate:make_env", 300),
     "demobridge/CupStack-v0": ("tasks.cup_stack:make_env", 300),
     "demobridge/PourMilk-v0": ("tasks.pour_milk:make_env", 300),
-    "demobridge/Scene-v0": ("demobridge_env.registration:make_scene_env", 400),
+    "demobridge/Scene-v0": ("tasks.scene_env:make_env", 400),
     "demobridge/PlannerBench-v0": ("retarget.bench.env:make_env", 400),
 }
 

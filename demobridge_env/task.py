@@ -47,6 +47,24 @@ class Task(ABC):
         """Reset options this task always wants (a caller's own options override them)."""
         return {}
 
+    # Episode memory, for predicates over the episode's history (e.g. "held a pose in the
+    # air for a while"). The env calls ``observe`` before each ``success_condition`` and
+    # keeps ``memory()`` in its snapshots, so backtracking restores it.
+    def reset_memory(self) -> None:  # noqa: B027 (optional hook)
+        """Forget the episode so far (the env calls this at reset)."""
+
+    def observe(self, view: SceneView, dt: float) -> None:  # noqa: B027 (optional hook)
+        """See the state after a control step of ``dt`` seconds (and once at reset, dt 0)."""
+
+    def memory(self) -> tuple[float, ...]:
+        """The episode memory as numbers (empty for a task that keeps none)."""
+        return ()
+
+    def restore_memory(self, memory: tuple[float, ...]) -> None:
+        """Restore ``memory()``'s output; an empty tuple means a fresh episode."""
+        if memory:
+            raise ValueError(f"task {self.info.name!r} keeps no episode memory, got {memory}")
+
 
 class SceneOnlyTask(Task):
     """A task for an arbitrary scene spec: objects start where the spec puts them, no goal."""

@@ -32,16 +32,12 @@ from retarget.coordinator.report import STAGES
 from retarget.events.filtering import filter_demo
 from retarget.rollout import Rollout
 from retarget.stages import rollout_stages
+from tasks.registry import RETARGET_ENV_KWARGS, TASK_ENV_IDS
 from tasks.synthetic.demos import TASKS, GroundTruth, noisy_synthetic_demo
 
 JSON_FORMAT_VERSION = 1
 METHODS: tuple[str, ...] = ("ours", "yoto", "robowheel")
-TASK_ENV_IDS = {
-    "mug_on_plate": "demobridge/MugOnPlate-v0",
-    "cup_stack": "demobridge/CupStack-v0",
-    "pour_milk": "demobridge/PourMilk-v0",
-}
-ENV_KWARGS: dict[str, Any] = {"terminate_on_success": False}
+ENV_KWARGS: dict[str, Any] = RETARGET_ENV_KWARGS
 
 
 class InvalidBenchArgumentError(DemoBridgeError, ValueError):

@@ -1,9 +1,7 @@
 """What the coordinator takes from a demonstration: where things start, the demonstrated
 paths of each hold, and where the held object was put down.
 
-Poses read off a noisy track are robust estimates over a few frames: the median position and
-the medoid orientation (the frame rotation closest to all others), which ignores short
-symmetric flips of the tracker. Objects that rest on a surface are snapped upright.
+Poses read off a noisy track are robust estimates over a few frames (``tasks.poses``).
 """
 
 from __future__ import annotations
@@ -12,53 +10,27 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.ndimage import uniform_filter1d
 
 from demobridge_env.demo import Demo
 from demobridge_env.pose import Pose
 from retarget.events.phases import Events
 from retarget.hand_gripper import HandGripperConfig, hand_to_gripper
-from tasks.common import yaw_pose
+from tasks.poses import find_dwell, quat_angle, resting_pose, robust_pose, tilt_rad, upright
 
-DWELL_MPS = 0.03  # a held object slower than this ...
-DWELL_RADPS = 0.3  # ... and turning slower than this ...
-DWELL_SMOOTH_FRAMES = 9
-DWELL_MIN_S = 0.4  # ... for this long, away from both ends of the hold, is a dwell (a pour)
-UPRIGHT_SNAP_RAD = np.deg2rad(20.0)  # resting poses tilted less than this are made upright
+__all__ = [
+    "DemoTargets",
+    "HoldTargets",
+    "demo_targets",
+    "find_dwell",
+    "initial_object_poses",
+    "quat_angle",
+    "resting_pose",
+    "robust_pose",
+    "tilt_rad",
+    "upright",
+]
+
 POSE_WINDOW = 9  # frames a resting pose is estimated over
-
-
-def quat_angle(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Rotation angle between unit quaternions (broadcasting over leading axes)."""
-    dot = np.abs(np.sum(a * b, axis=-1))
-    return 2.0 * np.arccos(np.clip(dot, -1.0, 1.0))
-
-
-def robust_pose(poses: NDArray[np.float64]) -> Pose:
-    """Median position and medoid orientation of ``(N, 7)`` pose rows."""
-    quats = poses[:, 3:]
-    spread = quat_angle(quats[:, None, :], quats[None, :, :]).sum(axis=1)
-    return Pose(np.median(poses[:, :3], axis=0), quats[int(np.argmin(spread))])
-
-
-def tilt_rad(pose: Pose) -> float:
-    return float(np.arccos(np.clip(pose.rotation_matrix()[2, 2], -1.0, 1.0)))
-
-
-def upright(pose: Pose) -> Pose:
-    """The same position and heading with the object's z axis vertical."""
-    R = pose.rotation_matrix()
-    if abs(R[2, 0]) < 0.9:  # the x axis is far from vertical: its heading is the yaw
-        yaw = float(np.arctan2(R[1, 0], R[0, 0]))
-    else:
-        yaw = float(np.arctan2(R[1, 1], R[0, 1])) - np.pi / 2
-    x, y, z = pose.position
-    return yaw_pose(float(x), float(y), float(z), yaw)
-
-
-def resting_pose(poses: NDArray[np.float64]) -> Pose:
-    pose = robust_pose(poses)
-    return upright(pose) if tilt_rad(pose) < UPRIGHT_SNAP_RAD else pose
 
 
 @dataclass(frozen=True)
@@ -132,37 +104,6 @@ def initial_object_poses(
         window = demo.object_poses[name][max(0, stop - POSE_WINDOW) : stop]
         initial[name] = resting_pose(window)
     return initial
-
-
-def find_dwell(path: NDArray[np.float64], fps: float) -> tuple[int, int] | None:
-    """The longest pause of a held object ``path (N, 7)`` in its middle 80%, or None.
-
-    Speeds are read off a moving average over ``DWELL_SMOOTH_FRAMES`` frames, and turning
-    off the object's z axis, which a tracker's symmetric flips about that axis leave alone.
-    """
-    n = len(path)
-    if n < 2 * DWELL_SMOOTH_FRAMES:
-        return None
-    position = uniform_filter1d(path[:, :3], DWELL_SMOOTH_FRAMES, axis=0, mode="nearest")
-    z_axis = np.array([Pose.from_array(p).rotation_matrix()[:, 2] for p in path])
-    z_axis = uniform_filter1d(z_axis, DWELL_SMOOTH_FRAMES, axis=0, mode="nearest")
-    z_axis /= np.linalg.norm(z_axis, axis=1, keepdims=True)
-    speed = np.linalg.norm(np.gradient(position, axis=0), axis=1) * fps
-    turn = np.linalg.norm(np.gradient(z_axis, axis=0), axis=1) * fps
-    slow = (speed < DWELL_MPS) & (turn < DWELL_RADPS)
-    edge = int(0.1 * n)
-    slow[:edge] = False
-    slow[n - edge :] = False
-    best: tuple[int, int] | None = None
-    start = None
-    for i, still in enumerate(np.append(slow, False)):
-        if still and start is None:
-            start = i
-        elif not still and start is not None:
-            if (i - start) / fps >= DWELL_MIN_S and (best is None or i - start > best[1] - best[0]):
-                best = (start, i - 1)
-            start = None
-    return best
 
 
 def _grasp_phases(events: Events) -> list[tuple[int, int]]:

@@ -7,7 +7,7 @@ import pytest
 from numpy.typing import NDArray
 
 from demobridge_env.pose import Pose
-from retarget.coordinator.demo_targets import (
+from tasks.poses import (
     DWELL_MIN_S,
     find_dwell,
     quat_angle,
