@@ -66,14 +66,29 @@ def _cmd_bench_planner(args: argparse.Namespace) -> int:
 
 
 def _cmd_retarget(args: argparse.Namespace) -> int:
-    from demobridge.retarget_run import run_retarget
+    if (args.task is None) == (args.scene is None):
+        raise DemoBridgeError("give exactly one of --task NAME or --scene SCENE.yaml")
+    if args.scene is not None:
+        from demobridge.scene_run import run_retarget_scene
 
-    result, files = run_retarget(args.task, Path(args.demo), Path(args.out), seed=args.seed)
-    print(result.report.summary())
-    print(
-        f"wrote {files.rollout}, {files.trajectory}, {files.report}"
-        + (f", {files.video}" if files.video else "")
-    )
+        result, files = run_retarget_scene(
+            Path(args.scene), Path(args.demo), Path(args.out), seed=args.seed,
+            place_robot=args.place_robot, video=not args.no_video,
+        )  # fmt: skip
+    else:
+        from demobridge.retarget_run import run_retarget
+
+        result, files = run_retarget(
+            args.task, Path(args.demo), Path(args.out), seed=args.seed, video=not args.no_video
+        )
+    if args.json:
+        print(json.dumps(result.report.json_summary(), allow_nan=False))
+    else:
+        print(result.report.summary())
+        print(
+            f"wrote {files.rollout}, {files.trajectory}, {files.report}"
+            + (f", {files.video}" if files.video else "")
+        )
     return 0 if result.report.success else 1
 
 
@@ -161,10 +176,22 @@ def build_parser() -> argparse.ArgumentParser:
     ret = sub.add_parser(
         "retarget", help="retarget one demonstration into a validated rollout (run folder)"
     )
-    ret.add_argument("--task", required=True, help="mug_on_plate, cup_stack or pour_milk")
+    ret.add_argument("--task", default=None, help="mug_on_plate, cup_stack or pour_milk")
+    ret.add_argument(
+        "--scene", default=None, help="or any scene spec YAML: the demo's own goal is the task"
+    )
     ret.add_argument("--demo", required=True, help="a demo file (.npz, format_version 1)")
     ret.add_argument("--out", required=True, help="run folder to write")
     ret.add_argument("--seed", type=int, default=0)
+    ret.add_argument(
+        "--place-robot",
+        choices=("scene", "auto"),
+        default="scene",
+        help="scene: the spec's robot base (default); auto: the best place on the table's "
+        "edge for the demonstrated paths, unless the spec places the robot",
+    )
+    ret.add_argument("--json", action="store_true", help="print the result as JSON on stdout")
+    ret.add_argument("--no-video", action="store_true", help="skip rollout.mp4")
     ret.set_defaults(func=_cmd_retarget)
 
     gen = sub.add_parser(

@@ -28,9 +28,9 @@ from demobridge_env.demo_io import load_demo
 from demobridge_env.env import DemoBridgeEnv
 from demobridge_env.errors import DemoBridgeError
 from demobridge_env.registration import make
-from retarget.bench.tasks import ENV_KWARGS, TASK_ENV_IDS, task_env
 from retarget.coordinator.coordinator import Coordinator, RetargetResult
 from retarget.rollout import Rollout, save_rollout
+from tasks.registry import RETARGET_ENV_KWARGS, task_env_id
 
 VIDEO_CAMERA = "front"
 
@@ -45,16 +45,26 @@ class RunFiles:
 
 
 def check_task(task: str) -> str:
-    if task not in TASK_ENV_IDS:
-        raise DemoBridgeError(f"unknown task {task!r}; valid: {', '.join(TASK_ENV_IDS)}")
-    return TASK_ENV_IDS[task]
+    return task_env_id(task)
 
 
 def retarget_demo(task: str, demo: Demo, seed: int = 0, progress: bool = True) -> RetargetResult:
-    check_task(task)
-    env = task_env(task)
-    coordinator = Coordinator(env, TASK_ENV_IDS[task], env_kwargs=ENV_KWARGS, seed=seed)
-    bar = tqdm(desc=f"retargeting {task}", unit=" attempt", disable=not progress)
+    env_id = check_task(task)
+    return retarget_in(env_id, RETARGET_ENV_KWARGS, demo, seed, progress, label=task)
+
+
+def retarget_in(
+    env_id: str,
+    env_kwargs: dict[str, Any],
+    demo: Demo,
+    seed: int = 0,
+    progress: bool = True,
+    label: str = "",
+) -> RetargetResult:
+    """Retarget ``demo`` in a fresh ``env_id`` env built with ``env_kwargs``."""
+    env = cast(DemoBridgeEnv, make(env_id, **env_kwargs).unwrapped)
+    coordinator = Coordinator(env, env_id, env_kwargs=env_kwargs, seed=seed)
+    bar = tqdm(desc=f"retargeting {label or env_id}", unit=" attempt", disable=not progress)
 
     def step(what: str) -> None:
         bar.set_postfix_str(what)
@@ -132,9 +142,9 @@ def write_run(result: RetargetResult, run_dir: Path, video: bool = True) -> RunF
 
 
 def run_retarget(
-    task: str, demo_path: Path, run_dir: Path, seed: int = 0
+    task: str, demo_path: Path, run_dir: Path, seed: int = 0, video: bool = True
 ) -> tuple[RetargetResult, RunFiles]:
     check_task(task)  # before reading the demo: a typo in --task is the cheaper error
     demo = load_demo(demo_path)
     result = retarget_demo(task, demo, seed)
-    return result, write_run(result, run_dir)
+    return result, write_run(result, run_dir, video=video)

@@ -48,6 +48,12 @@ from retarget.coordinator.config import CoordinatorConfig
 from retarget.coordinator.demo_targets import DemoTargets, HoldTargets, demo_targets, robust_pose
 from retarget.coordinator.execute import GRIPPER_CLOSED, GRIPPER_OPEN, Executor
 from retarget.coordinator.paths import compose_path, thin, warp_path
+from retarget.coordinator.reach import (
+    clamp_to_reach,
+    lift_touchdowns,
+    path_fidelity,
+    reachable_object_path,
+)
 from retarget.coordinator.report import Attempt, RetargetReport
 from retarget.coordinator.support import hull_in_world, resting_pose
 from retarget.events.phases import extract_events
@@ -64,6 +70,8 @@ PLAN_ORIENTATION_TOLERANCE_RAD = np.deg2rad(6.0)
 PLAN_VIOLATION_TOLERANCE_M = 0.003  # clearance shortfall allowed (the audit's 2 mm + slack)
 DIVERSE_ANGLE_RAD = np.deg2rad(30.0)
 DIVERSE_POSITION_M = 0.03
+REST_MPS = 0.02  # an object released before a later hold must come to rest: slower than this
+REST_RADPS = 0.2
 
 
 class PhaseFailed(DemoBridgeError):
@@ -125,6 +133,8 @@ class Coordinator:
         self._planner: MotionPlanner | None = None
         self._geometry: dict[str, ObjectGeometry] = {}
         self._hulls: dict[str, trimesh.Trimesh] = {}
+        self._base = self.compiled.spec.robot.T_world_base
+        self._holds: tuple[HoldTargets, ...] = ()
 
     # ------------------------------------------------------------------ entry point
     def run(self, demo: Demo, progress: Callable[[str], None] | None = None) -> RetargetResult:
@@ -175,6 +185,8 @@ class Coordinator:
         self._progress = progress
         self._plan_time = 0.0
         self._failed_legs: set[tuple[object, ...]] = set()
+        self._holds = targets.holds
+        self._fidelity: dict[int, dict[str, Any]] = {}
         t0 = time.perf_counter()
         try:
             report.success = self._search(list(self._phases(targets)), 0)
@@ -192,6 +204,10 @@ class Coordinator:
             "total": time.perf_counter() - start,
         }
         report.committed_steps = len(recorder)
+        report.path_fidelity = self._fidelity_summary()
+        report.holds = [
+            {**h, "stage": report.hold_stage(k)} for k, h in enumerate(report.events["holds"])
+        ]
         rollout = recorder.build(
             validated=report.success,
             provenance={
@@ -204,19 +220,22 @@ class Coordinator:
         return RetargetResult(rollout, report, dict(self._plans))
 
     # ------------------------------------------------------------------ search
-    def _phases(self, targets: DemoTargets) -> Iterator[tuple[str, HoldTargets]]:
-        for hold in targets.holds:
+    def _phases(self, targets: DemoTargets) -> Iterator[tuple[str, HoldTargets, int]]:
+        for k, hold in enumerate(targets.holds):
             for phase in ("grasp", "transport", "release"):
-                yield phase, hold
+                yield phase, hold, k
 
-    def _search(self, phases: list[tuple[str, HoldTargets]], i: int) -> bool:
+    def _search(self, phases: list[tuple[str, HoldTargets, int]], i: int) -> bool:
         if i == len(phases):
             return True
-        phase, hold = phases[i]
+        phase, hold, k = phases[i]
         name = f"{phase} {hold.object_name}"
+        if len(self._holds) > 1:
+            name += f" (hold {k + 1})"
         for option in self._options(phase, hold):
             cp = self._exec.checkpoint()
             attempt = self._attempt(name, option.label)
+            attempt.hold = k
             mark = len(self._exec.recorder)
             try:
                 getattr(self, f"_{phase}")(hold, option, attempt)
@@ -416,6 +435,7 @@ class Coordinator:
         reference = None
         if option.follow_demo and len(hold.tcp_reach_path) >= 2:
             reference = thin(warp_path(hold.tcp_reach_path, view.tcp_pose(), T_pregrasp))
+            reference[:, :3] += clamp_to_reach(reference[:, :3], self._base)
         request = PlanRequest(self.env.robot_q(), T_pregrasp, reference=reference, seed=self.seed)
         plan = self._plan(request, attempt)
         self._exec.set_gripper(
@@ -451,8 +471,14 @@ class Coordinator:
 
     def _place_pose(self, hold: HoldTargets, yaw_deg: float) -> Pose:
         """The demonstrated place pose turned by ``yaw_deg`` and set on what is under it
-        (the demonstration's height is as noisy as its tracker; the scene's is exact)."""
+        (the demonstration's height is as noisy as its tracker; the scene's is exact). The
+        object's last hold aims at the task's goal for it, when the task has one (a demo
+        goal), so the coordinator and the success predicate agree on where it goes."""
         place = hold.T_world_object_place
+        goal_pose = getattr(self.env.task_spec, "goal_pose", None)
+        last = [h for h in self._holds if h.object_name == hold.object_name][-1]
+        if goal_pose is not None and hold is last:
+            place = goal_pose(hold.object_name) or place
         if yaw_deg:
             turn = yaw_pose(0.0, 0.0, 0.0, np.deg2rad(yaw_deg))
             place = Pose(place.position, (turn @ place).quat_wxyz)
@@ -494,7 +520,11 @@ class Coordinator:
         place = self._place_pose(hold, option.yaw_deg)
         lift = (cfg.preplace_m + cfg.place_drop_m) * UP
         preplace = Pose(place.position + lift, place.quat_wxyz)
-        path = hold.object_path
+        demonstrated = hold.object_path
+        floor_z = min(demonstrated[0, 2], place.position[2])
+        path = reachable_object_path(
+            lift_touchdowns(demonstrated, floor_z), T_object_tcp, self._base
+        )
         if hold.dwell is None:
             legs = [(path, preplace, 0.0)]
         else:  # go to the pause, keep still as long as the demonstration did, go on
@@ -571,6 +601,9 @@ class Coordinator:
         self._others_still(before, obj, "grasp")
         attempt.stage = "transport"
         self._plans[f"transport {obj}"] = plan
+        self._fidelity[attempt.hold] = path_fidelity(
+            demonstrated, path, executed_poses, option.follow_demo
+        ).to_dict()
         self._transport_place = place
 
     def _release(self, hold: HoldTargets, option: _Option, attempt: Attempt) -> None:
@@ -591,6 +624,9 @@ class Coordinator:
         self._move_straight(retreat, "release", attempt, None, everything)
         self._others_still(before, obj, "transport")
         info = self._exec.recorder.last_info
+        if hold is not self._holds[-1]:  # a later hold follows: this object must just rest
+            self._settled(hold, place, attempt)
+            return
         if self._exec.recorder.any_success():  # e.g. a pour: success came while holding
             attempt.stage = "place"
             return
@@ -610,3 +646,35 @@ class Coordinator:
                 "transport",
             )
         attempt.stage = "place"
+
+    def _settled(self, hold: HoldTargets, place: Pose, attempt: Attempt) -> None:
+        """An intermediate release: the object comes to rest, let go, near its place pose."""
+        checks, view, obj = self.config.checks, self.env.view, hold.object_name
+        for _ in range(round(checks.success_wait_s / self.env.control_dt)):
+            lin, ang = view.object_speed(obj)
+            if lin < REST_MPS and ang < REST_RADPS:
+                break
+            self._exec.hold(self.env.control_dt, "release")
+        off = float(np.linalg.norm(view.object_position(obj) - place.position))
+        lin, ang = view.object_speed(obj)
+        if view.fingers_touch(obj) or lin >= REST_MPS or ang >= REST_RADPS:
+            raise PhaseFailed(f"the {obj} did not come to rest after letting go", "transport")
+        if off > checks.preplace_position_m:
+            raise PhaseFailed(
+                f"the {obj} came to rest {off * 1e3:.0f} mm from its place", "transport"
+            )
+        attempt.stage = "place"
+
+    def _fidelity_summary(self) -> dict[str, Any]:
+        """Per hold (by index) and overall: how closely the executed paths followed the demo."""
+        holds = {str(k): v for k, v in sorted(self._fidelity.items())}
+        if not holds:
+            return {}
+        values = list(holds.values())
+        return {
+            "ndtw": min(v["ndtw"] for v in values),
+            "max_deviation_m": max(v["max_deviation_m"] for v in values),
+            "altered_fraction": max(v["altered_fraction"] for v in values),
+            "max_alteration_m": max(v["max_alteration_m"] for v in values),
+            "holds": holds,
+        }

@@ -30,6 +30,7 @@ class Attempt:
     stage: str | None = None  # the furthest stage this attempt passed
     plan_time_s: float = 0.0
     steps: int = 0  # env steps it executed (rolled back unless committed)
+    hold: int = 0  # which hold of the demonstration (0-based)
 
 
 @dataclass
@@ -43,6 +44,9 @@ class RetargetReport:
     events: dict[str, Any] = field(default_factory=dict)  # detected frames per hold
     times_s: dict[str, float] = field(default_factory=dict)
     committed_steps: int = 0
+    holds: list[dict[str, Any]] = field(default_factory=list)  # events + stage, per hold
+    path_fidelity: dict[str, Any] = field(default_factory=dict)  # reach.path_fidelity
+    robot_base: dict[str, Any] = field(default_factory=dict)  # how the base was placed
 
     @property
     def stage(self) -> str | None:
@@ -53,6 +57,29 @@ class RetargetReport:
         else:
             best = min(best, len(STAGES) - 1)
         return STAGES[best - 1] if best else None
+
+    def hold_stage(self, k: int) -> str | None:
+        """The furthest stage of hold ``k`` (``place`` for every hold of a success)."""
+        if self.success:
+            return STAGES[-1]
+        best = max((stage_index(a.stage) for a in self.attempts if a.hold == k), default=0)
+        return STAGES[best - 1] if best else None
+
+    def json_summary(self) -> dict[str, Any]:
+        """The short machine-readable result (``demobridge retarget --json``)."""
+        return {
+            "success": self.success,
+            "stage": self.stage,
+            "holds": [
+                {key: h[key] for key in ("object", "grasp_frame", "release_frame", "stage")}
+                for h in self.holds
+            ],
+            "attempts": len(self.attempts),
+            "times_s": {k: round(v, 3) for k, v in self.times_s.items()},
+            "path_fidelity": self.path_fidelity,
+            "failure": self.failure,
+            **({"robot_base": self.robot_base} if self.robot_base else {}),
+        }
 
     def stages(self) -> dict[str, bool]:
         reached = stage_index(self.stage)

@@ -1,0 +1,106 @@
+"""Demonstrated paths made reproducible, and how much that changed them.
+
+Two documented rules alter a demonstrated object path before the robot follows it:
+
+1. **Touch-downs.** A person may set the object down while still holding it (a touch-down
+   inside one hold). The robot carries it through instead: between the path's first rise
+   above and last return below ``floor + TOUCHDOWN_CLEARANCE_M`` (the floor is the lower of
+   its start and place heights), no pose goes lower than that.
+2. **Out of reach.** A pose whose grasp point (the TCP) lies outside the arm's reachable
+   shell, ``REACH_MIN_M``..``REACH_MAX_M`` from the shoulder (joint 2, ``SHOULDER_M`` above
+   the base), is replaced by the nearest pose on that shell along the ray from the shoulder,
+   keeping the demonstrated orientation. If the planner still cannot follow, the
+   coordinator's goal-only route takes over (and ``path_fidelity`` says so).
+
+``path_fidelity`` compares the executed object path with the demonstrated one: nDTW
+(``retarget.bench.metrics.ndtw``) and the largest deviation, the share of demonstrated poses
+the rules altered and by how much, and the demonstrated vs executed peak tilt.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from demobridge_env.pose import Pose
+from retarget.bench.metrics import ndtw
+from retarget.coordinator.checks import path_deviation_m, peak_tilt_rad
+from retarget.coordinator.paths import thin
+
+TOUCHDOWN_CLEARANCE_M = 0.03
+SHOULDER_M = 0.333
+REACH_MAX_M = 0.75  # TCP from the shoulder, with room for any wrist orientation
+REACH_MIN_M = 0.22
+FIDELITY_POINTS = 200  # both paths are thinned to at most this many points for nDTW
+
+
+def lift_touchdowns(path: NDArray[np.float64], floor_z: float) -> NDArray[np.float64]:
+    """Rule 1: ``path (N, 7)`` with its middle kept ``TOUCHDOWN_CLEARANCE_M`` above the floor."""
+    level = floor_z + TOUCHDOWN_CLEARANCE_M
+    above = np.flatnonzero(path[:, 2] >= level)
+    out = path.copy()
+    if len(above) >= 2:
+        middle = slice(int(above[0]), int(above[-1]) + 1)
+        out[middle, 2] = np.maximum(out[middle, 2], level)
+    return out
+
+
+def shoulder(T_world_base: Pose) -> NDArray[np.float64]:
+    return T_world_base.transform_points(np.array([[0.0, 0.0, SHOULDER_M]]))[0]
+
+
+def clamp_to_reach(tcp_positions: NDArray[np.float64], T_world_base: Pose) -> NDArray[np.float64]:
+    """Rule 2 on TCP positions ``(N, 3)``: the offsets ``(N, 3)`` that bring each into the
+    reachable shell (zero for those already in it)."""
+    s = shoulder(T_world_base)
+    d = tcp_positions - s
+    r = np.linalg.norm(d, axis=1, keepdims=True)
+    target = np.clip(r, REACH_MIN_M, REACH_MAX_M)
+    return np.asarray(d * (target / np.maximum(r, 1e-9)) - d)
+
+
+def reachable_object_path(
+    object_path: NDArray[np.float64], T_object_tcp: Pose, T_world_base: Pose
+) -> NDArray[np.float64]:
+    """The object path with rule 2 applied at its grasp point (orientations kept)."""
+    R = np.array([Pose(quat_wxyz=q).rotation_matrix() for q in object_path[:, 3:]])
+    tcp = object_path[:, :3] + R @ T_object_tcp.position
+    out = object_path.copy()
+    out[:, :3] += clamp_to_reach(tcp, T_world_base)
+    return out
+
+
+@dataclass(frozen=True)
+class PathFidelity:
+    ndtw: float
+    max_deviation_m: float  # the farthest demonstrated point from the executed path
+    altered_fraction: float  # of demonstrated poses moved by the rules above
+    max_alteration_m: float
+    demo_peak_tilt_deg: float
+    executed_peak_tilt_deg: float
+    followed_demo: bool  # False: the goal-only route carried the object
+
+    def to_dict(self) -> dict[str, float | bool]:
+        return {k: (round(v, 4) if isinstance(v, float) else v) for k, v in asdict(self).items()}
+
+
+def path_fidelity(
+    demonstrated: NDArray[np.float64],
+    altered: NDArray[np.float64],
+    executed: NDArray[np.float64],
+    followed_demo: bool,
+) -> PathFidelity:
+    """Object paths ``(N, 7)`` as demonstrated, as altered and ``(M, 7)`` as executed."""
+    moved = np.linalg.norm(altered[:, :3] - demonstrated[:, :3], axis=1)
+    ref, got = thin(demonstrated[:, :3], FIDELITY_POINTS), thin(executed[:, :3], FIDELITY_POINTS)
+    return PathFidelity(
+        ndtw=ndtw(ref, got),
+        max_deviation_m=path_deviation_m(ref, got),
+        altered_fraction=float(np.mean(moved > 1e-4)),
+        max_alteration_m=float(moved.max()),
+        demo_peak_tilt_deg=float(np.rad2deg(peak_tilt_rad(demonstrated[:, 3:]))),
+        executed_peak_tilt_deg=float(np.rad2deg(peak_tilt_rad(executed[:, 3:]))),
+        followed_demo=followed_demo,
+    )
