@@ -27,7 +27,16 @@ from demobridge_env.pose import Pose
 from demobridge_env.task import Task
 from tasks import cup_stack, mug_on_plate, pour_milk
 from tasks.synthetic.hand import HandModel
-from tasks.synthetic.motion import HeldMove, PhaseDurations, PickPlaceScript, pick_and_place
+from tasks.synthetic.layout import yaw_of
+from tasks.synthetic.motion import (
+    HeldMove,
+    PhaseDurations,
+    PickPlaceScript,
+    lifted,
+    pick_and_place,
+    place_moves,
+    tilt_about,
+)
 from tasks.synthetic.noise import NoiseModel, apply_noise
 
 TASKS = ("mug_on_plate", "cup_stack", "pour_milk")
@@ -75,11 +84,6 @@ def _held(task: str) -> _Held:
     if task == "cup_stack":
         return _Held("cup_large", 2 * cup_stack.LARGE_RADIUS_M, cup_stack.LARGE_HEIGHT_M)
     return _Held("carton", 2 * pour_milk.CARTON_HALF_XY_M, pour_milk.CARTON_HEIGHT_M)
-
-
-def _yaw_of(pose: Pose) -> float:
-    R = pose.rotation_matrix()
-    return float(np.arctan2(R[1, 0], R[0, 0]))
 
 
 def _align(a_hand: np.ndarray, b_hand: np.ndarray, a_world: np.ndarray, b_world: np.ndarray
@@ -131,15 +135,19 @@ def grasp_wrist_pose(
     return Pose.from_matrix(T)
 
 
-def _lifted(pose: Pose, dz_m: float) -> Pose:
-    return Pose(pose.position + np.array([0.0, 0.0, dz_m]), pose.quat_wxyz)
+def rest_wrist_pose(position: np.ndarray) -> Pose:
+    """The hand at rest at ``position``: fingers towards the robot (-x), palm down."""
+    T_rest = np.eye(4)
+    T_rest[:3, :3] = np.column_stack([[0.0, 1.0, 0.0], [0.0, 0.0, -1.0], [-1.0, 0.0, 0.0]])
+    T_rest[:3, 3] = position
+    return Pose.from_matrix(T_rest)
 
 
 def _held_moves(
     task: str, held: _Held, start: Pose, poses: dict[str, Pose], rng: np.random.Generator,
     scale: float,
 ) -> tuple[tuple[HeldMove, ...], Pose]:  # fmt: skip
-    lift = _lifted(start, rng.uniform(0.08, 0.14))
+    lift_m = rng.uniform(0.08, 0.14)
     arc = rng.uniform(0.04, 0.10)
     if task == "pour_milk":
         mug = poses["mug"].position
@@ -149,17 +157,14 @@ def _held_moves(
         spout = mug + np.array([0.0, 0.0, pour_milk.MUG_HEIGHT_M + 0.07]) - 0.02 * d
         over = Pose(spout - np.array(spout_m), start.quat_wxyz)
         angle = np.deg2rad(rng.uniform(95.0, 105.0))
-        axis = np.cross([0.0, 0.0, 1.0], d)
-        tilt_q = np.array([np.cos(angle / 2), *(np.sin(angle / 2) * axis)])
-        tilted = Pose(quat_wxyz=tilt_q) @ Pose(quat_wxyz=over.quat_wxyz)
-        tilted = Pose(spout - tilted.rotation_matrix() @ np.array(spout_m), tilted.quat_wxyz)
+        tilted = tilt_about(over, spout_m, np.cross([0.0, 0.0, 1.0], d), angle)
         moves: tuple[HeldMove, ...] = (
-            HeldMove(0.6 * scale, lift),
+            HeldMove(0.6 * scale, lifted(start, lift_m)),
             HeldMove(1.4 * scale, over, arc),
             HeldMove(0.9 * scale, tilted, 0.0, spout_m),
             HeldMove(rng.uniform(1.2, 1.6), tilted, 0.0, spout_m),
             HeldMove(0.9 * scale, over, 0.0, spout_m),
-            HeldMove(1.3 * scale, _lifted(start, 0.06), arc),
+            HeldMove(1.3 * scale, lifted(start, 0.06), arc),
             HeldMove(0.7 * scale, start),
         )
         return moves, start
@@ -170,12 +175,7 @@ def _held_moves(
         small = poses["cup_small"]
         top = small.transform_points(np.array([[0.0, 0.0, cup_stack.SMALL_HEIGHT_M]]))[0]
     target = Pose(top, start.quat_wxyz)
-    moves = (
-        HeldMove(0.6 * scale, lift),
-        HeldMove(1.4 * scale, _lifted(target, 0.08), arc),
-        HeldMove(0.7 * scale, target),
-    )
-    return moves, target
+    return place_moves(start, target, lift_m, arc, scale), target
 
 
 def synthetic_demo(task: str, seed: int, fps: float = 30.0) -> tuple[Demo, GroundTruth]:
@@ -193,7 +193,7 @@ def synthetic_demo(task: str, seed: int, fps: float = 30.0) -> tuple[Demo, Groun
     yaw = np.pi + rng.uniform(-np.deg2rad(40.0), np.deg2rad(40.0))
     start = poses[held.name]
     if task == "pour_milk":  # square carton: approach square onto one of its faces
-        face = _yaw_of(start)
+        face = yaw_of(start)
         yaw = face + np.round((yaw - face) / (np.pi / 2)) * (np.pi / 2)
     if infeasible:
         yaw = 0.0
@@ -209,11 +209,7 @@ def synthetic_demo(task: str, seed: int, fps: float = 30.0) -> tuple[Demo, Groun
     hold_s = 1.4 if task == "pour_milk" else 0.0
     scale = (total_s - hold_s) / nominal_s
     moves, target = _held_moves(task, held, start, poses, rng, scale)
-    rest_xyz = np.array([0.85, -0.25, 0.22]) + rng.uniform(-0.04, 0.04, size=3)
-    T_rest = np.eye(4)  # fingers towards the robot (-x), palm down
-    T_rest[:3, :3] = np.column_stack([[0.0, 1.0, 0.0], [0.0, 0.0, -1.0], [-1.0, 0.0, 0.0]])
-    T_rest[:3, 3] = rest_xyz
-    rest_q = Pose.from_matrix(T_rest)
+    rest_q = rest_wrist_pose(np.array([0.85, -0.25, 0.22]) + rng.uniform(-0.04, 0.04, size=3))
     script = PickPlaceScript(
         object_name=held.name,
         T_world_object_start=start,

@@ -9,7 +9,7 @@ the hand from the grasp frame to the release frame and stands still outside them
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -59,10 +59,38 @@ class HeldMove:
     T_world_object_end: Pose
     arc_m: float = 0.0
     pivot_object_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    resting: bool = False  # the object stands on a support, still held (a touch-down)
 
     def __post_init__(self) -> None:
         if self.duration_s <= 0.0:
             raise ValueError(f"duration_s must be > 0, got {self.duration_s}")
+
+
+def lifted(pose: Pose, dz_m: float) -> Pose:
+    return Pose(pose.position + np.array([0.0, 0.0, dz_m]), pose.quat_wxyz)
+
+
+def place_moves(
+    start: Pose, target: Pose, lift_m: float, arc_m: float, scale: float, above_m: float = 0.08
+) -> tuple[HeldMove, HeldMove, HeldMove]:
+    """Lift ``lift_m`` straight up, carry along a raised arc to ``above_m`` over ``target``,
+    and lower onto it (0.6, 1.4 and 0.7 s times ``scale``)."""
+    return (
+        HeldMove(0.6 * scale, lifted(start, lift_m)),
+        HeldMove(1.4 * scale, lifted(target, above_m), arc_m),
+        HeldMove(0.7 * scale, target),
+    )
+
+
+def tilt_about(
+    pose: Pose, pivot_object_m: tuple[float, float, float], axis: NDArray, angle_rad: float
+) -> Pose:
+    """``pose`` turned by ``angle_rad`` about the world ``axis`` (unit) through its point at
+    ``pivot_object_m`` (object frame), which stays in place."""
+    pivot = pose.transform_points(np.array([pivot_object_m]))[0]
+    q = np.array([np.cos(angle_rad / 2), *(np.sin(angle_rad / 2) * np.asarray(axis))])
+    tilted = Pose(quat_wxyz=q) @ Pose(quat_wxyz=pose.quat_wxyz)
+    return Pose(pivot - tilted.rotation_matrix() @ np.array(pivot_object_m), tilted.quat_wxyz)
 
 
 @dataclass(frozen=True)
@@ -110,6 +138,16 @@ class PickPlaceScript:
 
 
 @dataclass(frozen=True)
+class TrueHold:
+    """When one hold of a script really happened (frames of its sampled track)."""
+
+    object_name: str
+    grasp_frame: int  # first frame the object moves with the hand
+    release_frame: int  # last frame the object moves with the hand
+    touchdowns: tuple[tuple[int, int], ...] = ()  # inclusive windows resting on a support
+
+
+@dataclass(frozen=True)
 class Tracks:
     """Clean tracks of a script, and the frames where each held object is grasped and let go."""
 
@@ -118,8 +156,9 @@ class Tracks:
     wrist_pose: NDArray[np.float64]  # (T, 7)
     object_poses: dict[str, NDArray[np.float64]]  # name -> (T, 7)
     closure: NDArray[np.float64]  # (T,) in [0, 1]
-    grasp_frame: dict[str, int]  # first frame the object moves with the hand
-    release_frame: dict[str, int]  # last frame the object moves with the hand
+    grasp_frame: dict[str, int]  # first frame each object moves with the hand (its first hold)
+    release_frame: dict[str, int]  # last frame each object moves with the hand (its last hold)
+    holds: tuple[TrueHold, ...] = ()  # every hold, in time order
 
 
 @dataclass(frozen=True)
@@ -129,8 +168,11 @@ class _Segment:
     end: Pose
     arc_m: float
     closure: tuple[float, float]
-    held: bool
-    pivot: Pose
+    width_m: float
+    held: str | None = None  # the object carried over this segment
+    pivot: Pose = field(default_factory=Pose)
+    T_hand_object: Pose = field(default_factory=Pose)
+    resting: bool = False
 
 
 def _back_off(T_world_wrist: Pose, distance_m: float, up_m: float = 0.0) -> Pose:
@@ -138,75 +180,144 @@ def _back_off(T_world_wrist: Pose, distance_m: float, up_m: float = 0.0) -> Pose
     return Pose(back.position + np.array([0.0, 0.0, up_m]), back.quat_wxyz)
 
 
-def _segments(script: PickPlaceScript) -> tuple[list[_Segment], Pose]:
-    d, none = script.durations, Pose()
-    rest, grasp = script.T_world_wrist_rest, script.T_world_wrist_grasp
+def _hold_segments(
+    script: PickPlaceScript, T_world_wrist_from: Pose
+) -> tuple[list[_Segment], Pose]:
+    """Reach from ``T_world_wrist_from`` to the script's grasp, carry, let go and retreat;
+    the wrist pose the retreat ends at."""
+    d, w = script.durations, script.width_m
+    grasp = script.T_world_wrist_grasp
     pre = _back_off(grasp, script.approach_m)
     segs = [
-        _Segment(d.rest_s, rest, rest, 0.0, (0.0, 0.0), False, none),
-        _Segment(d.reach_s, rest, pre, script.reach_arc_m, (0.0, 0.3), False, none),
-        _Segment(d.approach_s, pre, grasp, 0.0, (0.3, 0.5), False, none),  # pre-shaping
-        _Segment(d.close_s, grasp, grasp, 0.0, (0.5, 1.0), False, none),
+        _Segment(d.reach_s, T_world_wrist_from, pre, script.reach_arc_m, (0.0, 0.3), w),
+        _Segment(d.approach_s, pre, grasp, 0.0, (0.3, 0.5), w),  # pre-shaping
+        _Segment(d.close_s, grasp, grasp, 0.0, (0.5, 1.0), w),
     ]
     T_object = script.T_world_object_start
+    T_hand_object = grasp.inverse() @ T_object
     for move in script.held_moves:
-        pivot = Pose(np.array(move.pivot_object_m))
         segs.append(
             _Segment(move.duration_s, T_object, move.T_world_object_end, move.arc_m, (1.0, 1.0),
-                     True, pivot)
+                     w, script.object_name, Pose(np.array(move.pivot_object_m)), T_hand_object,
+                     move.resting)
         )  # fmt: skip
         T_object = move.T_world_object_end
-    T_hand_object = grasp.inverse() @ script.T_world_object_start
     let_go = T_object @ T_hand_object.inverse()
     away = _back_off(let_go, script.retreat_m, 0.5 * script.retreat_m)
     segs += [
-        _Segment(d.release_s, let_go, let_go, 0.0, (1.0, 0.4), False, none),
-        _Segment(d.retreat_s, let_go, away, 0.0, (0.4, 0.2), False, none),
-        _Segment(d.return_s, away, rest, script.reach_arc_m, (0.2, 0.0), False, none),
-        _Segment(d.rest_s, rest, rest, 0.0, (0.0, 0.0), False, none),
+        _Segment(d.release_s, let_go, let_go, 0.0, (1.0, 0.4), w),
+        _Segment(d.retreat_s, let_go, away, 0.0, (0.4, 0.2), w),
     ]
-    return segs, T_hand_object
+    return segs, away
+
+
+def _frames(t: NDArray[np.float64], t0: float, t1: float) -> tuple[int, int]:
+    """First frame at or after ``t0`` and last at or before ``t1``."""
+    return int(np.searchsorted(t, t0 - 1e-9)), int(np.searchsorted(t, t1 + 1e-9) - 1)
+
+
+def _true_holds(segs: list[_Segment], ends: NDArray, t: NDArray) -> tuple[TrueHold, ...]:
+    holds: list[TrueHold] = []
+    touchdowns: list[tuple[int, int]] = []
+    first = None
+    for i, seg in enumerate(segs):
+        if seg.held is None:
+            continue
+        first = ends[i - 1] if first is None else first
+        if seg.resting:
+            touchdowns.append(_frames(t, ends[i] - seg.duration_s, ends[i]))
+        if i + 1 == len(segs) or segs[i + 1].held != seg.held:
+            grasp, release = _frames(t, first, ends[i])
+            holds.append(TrueHold(seg.held, grasp, release, tuple(touchdowns)))
+            first, touchdowns = None, []
+    return tuple(holds)
+
+
+def _sample(
+    segs: list[_Segment], fps: float, hand: HandModel, objects: Mapping[str, Pose]
+) -> Tracks:
+    if fps <= 0.0:
+        raise ValueError(f"fps must be > 0, got {fps}")
+    ends = np.cumsum([s.duration_s for s in segs])
+    t = np.arange(int(np.floor(ends[-1] * fps)) + 1) / fps
+    index = np.minimum(np.searchsorted(ends, t, side="right"), len(segs) - 1)
+    n = len(t)
+    keypoints, wrist, closure = np.zeros((n, 21, 3)), np.zeros((n, 7)), np.zeros(n)
+    state = dict(objects)  # every object's pose while no hand carries it
+    poses: dict[str, NDArray[np.float64]] = {name: np.zeros((n, 7)) for name in objects}
+    for i, seg in enumerate(segs):
+        frames = np.flatnonzero(index == i)
+        for name, pose in state.items():
+            poses[name][frames] = pose.as_array()
+        c0, c1 = seg.closure
+        kp_hand = hand.keypoints_hand(c0, seg.width_m) if c0 == c1 else None
+        for k in frames:
+            s = (t[k] - (ends[i] - seg.duration_s)) / seg.duration_s
+            if seg.held is not None:
+                control = interpolate_pose(seg.start @ seg.pivot, seg.end @ seg.pivot, s, seg.arc_m)
+                T_world_object = control @ seg.pivot.inverse()
+                T_world_wrist = T_world_object @ seg.T_hand_object.inverse()
+                poses[seg.held][k] = T_world_object.as_array()
+            else:
+                T_world_wrist = interpolate_pose(seg.start, seg.end, s, seg.arc_m)
+            closure[k] = c0 + (c1 - c0) * min_jerk(s)
+            wrist[k] = T_world_wrist.as_array()
+            keypoints[k] = (
+                hand.keypoints(T_world_wrist, closure[k], seg.width_m)
+                if kp_hand is None
+                else T_world_wrist.transform_points(kp_hand)
+            )
+        if seg.held is not None:
+            state[seg.held] = seg.end
+    holds = _true_holds(segs, ends, t)
+    grasp_frame: dict[str, int] = {}
+    release_frame: dict[str, int] = {}
+    for hold in holds:
+        grasp_frame.setdefault(hold.object_name, hold.grasp_frame)
+        release_frame[hold.object_name] = hold.release_frame
+    return Tracks(t, keypoints, wrist, poses, closure, grasp_frame, release_frame, holds)
 
 
 def pick_and_place(script: PickPlaceScript, fps: float, hand: HandModel) -> Tracks:
     """Sample ``script`` at ``fps``: hand keypoints, wrist and object poses, grasp ground truth."""
-    if fps <= 0.0:
-        raise ValueError(f"fps must be > 0, got {fps}")
-    segs, T_hand_object = _segments(script)
-    ends = np.cumsum([s.duration_s for s in segs])
-    t = np.arange(int(np.floor(ends[-1] * fps)) + 1) / fps
-    index = np.minimum(np.searchsorted(ends, t, side="right"), len(segs) - 1)
-    held_ids = [i for i, s in enumerate(segs) if s.held]
-    t_grasp, t_release = ends[held_ids[0] - 1], ends[held_ids[-1]]
-    grasp_frame = int(np.searchsorted(t, t_grasp - 1e-9))
-    release_frame = int(np.searchsorted(t, t_release + 1e-9) - 1)
-    n = len(t)
-    keypoints, wrist = np.zeros((n, 21, 3)), np.zeros((n, 7))
-    held_pose, closure = np.zeros((n, 7)), np.zeros(n)
-    T_object_end = script.held_moves[-1].T_world_object_end
-    for k in range(n):
-        seg = segs[index[k]]
-        s = (t[k] - (ends[index[k]] - seg.duration_s)) / seg.duration_s
-        if seg.held:
-            control = interpolate_pose(seg.start @ seg.pivot, seg.end @ seg.pivot, s, seg.arc_m)
-            T_world_object = control @ seg.pivot.inverse()
-            T_world_wrist = T_world_object @ T_hand_object.inverse()
-        else:
-            T_world_object = script.T_world_object_start if k < grasp_frame else T_object_end
-            T_world_wrist = interpolate_pose(seg.start, seg.end, s, seg.arc_m)
-        c0, c1 = seg.closure
-        closure[k] = c0 + (c1 - c0) * min_jerk(s)
-        wrist[k] = T_world_wrist.as_array()
-        held_pose[k] = T_world_object.as_array()
-        keypoints[k] = hand.keypoints(T_world_wrist, closure[k], script.width_m)
-    objects = {name: np.tile(p.as_array(), (n, 1)) for name, p in script.static_objects.items()}
-    objects[script.object_name] = held_pose
-    return Tracks(
-        t=t,
-        keypoints=keypoints,
-        wrist_pose=wrist,
-        object_poses=objects,
-        closure=closure,
-        grasp_frame={script.object_name: grasp_frame},
-        release_frame={script.object_name: release_frame},
-    )
+    return pick_sequence((script,), fps, hand)
+
+
+def pick_sequence(
+    scripts: Sequence[PickPlaceScript],
+    fps: float,
+    hand: HandModel,
+    T_world_wrist_end: Pose | None = None,
+    end_arc_m: float | None = None,
+) -> Tracks:
+    """Several holds in a row: rest at the first script's rest pose, then each script's reach
+    (from where the previous one's retreat ended), carry, release and retreat; then the wrist
+    goes to ``T_world_wrist_end`` (default: the first rest pose) and rests there.
+
+    Each script's ``static_objects`` name the poses of objects it does not carry, before any
+    script moves them; a later script's ``T_world_object_start`` must be where that object
+    was left.
+    """
+    if not scripts:
+        raise ValueError("scripts must hold at least one script, got none")
+    first, last = scripts[0], scripts[-1]
+    rest = first.T_world_wrist_rest
+    objects: dict[str, Pose] = {}
+    for script in scripts:
+        for name, pose in script.static_objects.items():
+            objects.setdefault(name, pose)
+        objects.setdefault(script.object_name, script.T_world_object_start)
+    d, w = first.durations, first.width_m
+    segs = [_Segment(d.rest_s, rest, rest, 0.0, (0.0, 0.0), w)]
+    T_wrist = rest
+    for script in scripts:
+        hold_segs, T_wrist = _hold_segments(script, T_wrist)
+        segs += hold_segs
+    end = rest if T_world_wrist_end is None else T_world_wrist_end
+    arc = last.reach_arc_m if end_arc_m is None else end_arc_m
+    d, w = last.durations, last.width_m
+    segs += [
+        _Segment(d.return_s, T_wrist, end, arc, (0.2, 0.0), w),
+        _Segment(d.rest_s, end, end, 0.0, (0.0, 0.0), w),
+    ]
+    return _sample(segs, fps, hand, objects)

@@ -9,7 +9,8 @@ pose noise and, for objects symmetric about their z axis, now and then reports t
 
 The wrist pose of the noisy demo is re-estimated from the noisy keypoints with
 ``estimate_wrist_pose``, as a real importer would; a dropped frame marks the hand and every
-object invalid and writes NaN into all their values.
+object invalid and writes NaN into all their values, and so does a frame where the clean
+demo's hand is invalid (out of view) for the hand.
 """
 
 from __future__ import annotations
@@ -141,7 +142,7 @@ def apply_noise_with_events(
     if gaps.all():
         gaps[0] = False
     wrist, hand_valid = estimate_wrist_pose(kp)
-    hand_valid &= ~gaps
+    hand_valid &= ~gaps & demo.hand_valid  # a hand out of view stays unseen
     objects, object_valid, flips = {}, {}, {}
     for name, poses in demo.object_poses.items():
         noisy = poses.copy()
@@ -155,7 +156,8 @@ def apply_noise_with_events(
             noisy[k, 3:] = q.quat_wxyz
         noisy[gaps] = np.nan
         objects[name], object_valid[name], flips[name] = noisy, ~gaps, np.flatnonzero(flipped)
-    kp[gaps], wrist[gaps] = np.nan, np.nan
+    unseen = gaps | ~demo.hand_valid
+    kp[unseen], wrist[unseen] = np.nan, np.nan
     noisy_demo = replace(
         demo, hand_keypoints=kp, wrist_pose=wrist, hand_valid=hand_valid,
         object_poses=objects, object_valid=object_valid, source=f"{demo.source}+noise",
