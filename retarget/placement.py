@@ -59,9 +59,11 @@ def _edge_candidates(spec: SceneSpec) -> list[Pose]:
     out = []
     for sign in (-1.0, 1.0):
         for y in np.arange(-hy, hy + 1e-9, EDGE_STEP_M):  # the edges at x = cx -/+ hx
-            out.append(yaw_pose(cx + sign * hx, cy + y, z, 0.0 if sign < 0 else np.pi))
+            out.append(yaw_pose(cx + sign * hx, float(cy + y), z, 0.0 if sign < 0 else np.pi))
         for x in np.arange(-hx, hx + 1e-9, EDGE_STEP_M):  # the edges at y = cy -/+ hy
-            out.append(yaw_pose(cx + x, cy + sign * hy, z, np.pi / 2 if sign < 0 else -np.pi / 2))
+            out.append(
+                yaw_pose(float(cx + x), cy + sign * hy, z, np.pi / 2 if sign < 0 else -np.pi / 2)
+            )
     return out
 
 

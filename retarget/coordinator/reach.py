@@ -5,7 +5,7 @@ Two documented rules alter a demonstrated object path before the robot follows i
 1. **Touch-downs.** A person may set the object down while still holding it (a touch-down
    inside one hold). The robot carries it through instead: between the path's first rise
    above and last return below ``floor + TOUCHDOWN_CLEARANCE_M`` (the floor is the lower of
-   its start and place heights), no pose goes lower than that.
+   its start and place heights), no nearly upright pose goes lower than that.
 2. **Out of reach.** A pose whose grasp point (the TCP) lies outside the arm's reachable
    shell, ``REACH_MIN_M``..``REACH_MAX_M`` from the shoulder (joint 2, ``SHOULDER_M`` above
    the base), is replaced by the nearest pose on that shell along the ray from the shoulder,
@@ -28,8 +28,10 @@ from demobridge_env.pose import Pose
 from retarget.bench.metrics import ndtw
 from retarget.coordinator.checks import path_deviation_m, peak_tilt_rad
 from retarget.coordinator.paths import thin
+from tasks.poses import tilts_rad
 
 TOUCHDOWN_CLEARANCE_M = 0.03
+TOUCHDOWN_MAX_TILT_RAD = np.deg2rad(20.0)  # only a nearly upright object is set down
 SHOULDER_M = 0.333
 REACH_MAX_M = 0.75  # TCP from the shoulder, with room for any wrist orientation
 REACH_MIN_M = 0.22
@@ -37,13 +39,17 @@ FIDELITY_POINTS = 200  # both paths are thinned to at most this many points for 
 
 
 def lift_touchdowns(path: NDArray[np.float64], floor_z: float) -> NDArray[np.float64]:
-    """Rule 1: ``path (N, 7)`` with its middle kept ``TOUCHDOWN_CLEARANCE_M`` above the floor."""
+    """Rule 1: ``path (N, 7)`` with its nearly upright middle poses kept
+    ``TOUCHDOWN_CLEARANCE_M`` above the floor (a tilted object's origin may dip lower
+    without touching anything: a pour turns about the spout)."""
     level = floor_z + TOUCHDOWN_CLEARANCE_M
     above = np.flatnonzero(path[:, 2] >= level)
     out = path.copy()
     if len(above) >= 2:
-        middle = slice(int(above[0]), int(above[-1]) + 1)
-        out[middle, 2] = np.maximum(out[middle, 2], level)
+        middle = np.zeros(len(path), dtype=bool)
+        middle[int(above[0]) : int(above[-1]) + 1] = True
+        low = middle & (path[:, 2] < level) & (tilts_rad(path) < TOUCHDOWN_MAX_TILT_RAD)
+        out[low, 2] = level
     return out
 
 
