@@ -133,6 +133,37 @@ def _cmd_bench_tasks(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_bench_demos(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from retarget.bench.demos import PATTERNS, format_table, json_summary, rows, run_demo_bench
+    from retarget.bench.tasks import parse_choices
+
+    patterns = parse_choices(args.patterns, PATTERNS, "pattern")
+    if args.demos < 1:
+        raise DemoBridgeError(f"--demos must be >= 1, got {args.demos}")
+    total = len(patterns) * args.demos
+    with tqdm(total=total, desc="bench demos", unit="demo", file=sys.stderr) as bar:
+
+        def step(what: str) -> None:
+            bar.set_postfix_str(what[:60])
+            bar.update()
+
+        results = run_demo_bench(patterns, args.demos, args.seed, progress=step)
+    summary = json_summary(results, args.seed)
+    if args.out:
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "results.json").write_text(json.dumps({**summary, "demos": rows(results)}, indent=2))
+    if args.json:
+        print(json.dumps(summary, allow_nan=False))
+    else:
+        print(format_table(results))
+        if args.out:
+            print(f"wrote {Path(args.out) / 'results.json'}")
+    return 0
+
+
 def _cmd_generate(args: argparse.Namespace) -> int:
     from demobridge.generate import generate
 
@@ -247,6 +278,15 @@ def build_parser() -> argparse.ArgumentParser:
     btasks.add_argument("--out", default=None, help="folder for results.json and the plot")
     btasks.add_argument("--json", action="store_true", help="print the aggregate as JSON")
     btasks.set_defaults(func=_cmd_bench_tasks)
+    bdemos = bench_sub.add_parser(
+        "demos", help="open-world retargeting on synthetic real-track patterns (demo goals)"
+    )
+    bdemos.add_argument("--patterns", default="all", help="all, or comma-separated patterns")
+    bdemos.add_argument("--demos", type=int, default=10, help="demos per pattern")
+    bdemos.add_argument("--seed", type=int, default=0, help="demo seeds: seed*1000+i")
+    bdemos.add_argument("--out", default=None, help="folder for results.json (every demo)")
+    bdemos.add_argument("--json", action="store_true", help="print the aggregate as JSON")
+    bdemos.set_defaults(func=_cmd_bench_demos)
     bspeed = bench_sub.add_parser(
         "planner-speed", help="planner wall time per stage on generated cluttered scenes"
     )
