@@ -167,17 +167,23 @@ def _cmd_bench_demos(args: argparse.Namespace) -> int:
 def _cmd_generate(args: argparse.Namespace) -> int:
     from demobridge.generate import generate
 
+    if (args.task is None) == (args.scene is None):
+        raise DemoBridgeError("give exactly one of --task NAME or --scene SCENE.yaml")
+    if args.scene is not None:
+        args.scene = str(Path(args.scene).resolve())
+    name = args.task or Path(args.scene).stem
     report = generate(
-        args.task,
+        args.task or "",
         args.demos,
         args.seed,
         Path(args.root),
-        args.repo_id or f"demobridge/{args.task}",
+        args.repo_id or f"demobridge/{name}",
         [c.strip() for c in args.cameras.split(",") if c.strip()],
         demo_dir=Path(args.demo_dir) if args.demo_dir else None,
         runs_dir=Path(args.runs) if args.runs else None,
         resume=args.resume,
         image_size=(args.image_size, args.image_size),
+        scene=Path(args.scene) if args.scene else None,
     )
     print(report.summary())
     return 0 if report.exported else 1
@@ -228,7 +234,8 @@ def build_parser() -> argparse.ArgumentParser:
     gen = sub.add_parser(
         "generate", help="retarget N demonstrations and export the validated ones to LeRobot"
     )
-    gen.add_argument("--task", required=True, help="mug_on_plate, cup_stack or pour_milk")
+    gen.add_argument("--task", default=None, help="mug_on_plate, cup_stack or pour_milk")
+    gen.add_argument("--scene", default=None, help="or a scene spec: each demo's own goal")
     gen.add_argument("--demos", type=int, default=10)
     gen.add_argument("--seed", type=int, default=0, help="synthetic demo seeds: seed*1000+i")
     gen.add_argument("--root", required=True, help="the LeRobot dataset folder")

@@ -17,8 +17,9 @@ from demobridge.retarget_run import check_task, write_run
 from demobridge_env.demo import Demo
 from demobridge_env.demo_io import load_demo
 from demobridge_env.errors import DemoBridgeError
-from retarget.bench.tasks import ENV_KWARGS, TASK_ENV_IDS, task_env
-from retarget.coordinator.coordinator import Coordinator
+from demobridge_env.registration import make
+from retarget.coordinator.coordinator import Coordinator, RetargetResult
+from tasks.registry import RETARGET_ENV_KWARGS, SCENE_ENV_ID
 from tasks.synthetic.demos import noisy_synthetic_demo
 
 
@@ -42,6 +43,8 @@ class GenerateReport:
 
 def _demos(task: str, count: int, seed: int, demo_dir: Path | None) -> list[tuple[str, Demo]]:
     if demo_dir is None:
+        if task == SCENE_ENV_ID:
+            raise DemoBridgeError("generate --scene needs --demo-dir with the scene's demo files")
         return [
             (
                 f"synthetic:{task}:seed={seed * 1000 + i}",
@@ -52,7 +55,7 @@ def _demos(task: str, count: int, seed: int, demo_dir: Path | None) -> list[tupl
     files = sorted(demo_dir.glob("*.npz"))[:count]
     if not files:
         raise DemoBridgeError(f"no demo files (*.npz) in {demo_dir}")
-    return [(str(f), load_demo(f)) for f in files]
+    return [(str(f.resolve()), load_demo(f)) for f in files]
 
 
 def generate(
@@ -67,23 +70,27 @@ def generate(
     runs_dir: Path | None = None,
     resume: bool = False,
     image_size: tuple[int, int] = (224, 224),
+    scene: Path | None = None,
 ) -> GenerateReport:
     from export import export_rollouts
 
-    check_task(task)
+    if scene is None:
+        check_task(task)
     if demos < 1:
         raise DemoBridgeError(f"--demos must be >= 1, got {demos}")
-    report = GenerateReport(task, root, repo_id)
-    env = task_env(task)
-    coordinator = Coordinator(env, TASK_ENV_IDS[task], env_kwargs=ENV_KWARGS)
+    report = GenerateReport(task if scene is None else str(scene), root, repo_id)
+    runner = _Runner(task, scene)
     append = resume
     try:
         for i, (name, demo) in enumerate(
-            tqdm(_demos(task, demos, seed, demo_dir), desc="generate", unit="demo")
+            tqdm(
+                _demos(SCENE_ENV_ID if scene else task, demos, seed, demo_dir),
+                desc="generate",
+                unit="demo",
+            )
         ):
-            coordinator.seed = seed * 1000 + i
             try:
-                result = coordinator.run(demo)
+                result = runner.run(name, demo, seed * 1000 + i)
             except DemoBridgeError as exc:  # bad input: say which demo, go on with the rest
                 report.failed.append((name, str(exc)))
                 continue
@@ -100,5 +107,33 @@ def generate(
             report.exported.append(name)
             report.export_summary = exported.summary()
     finally:
-        env.close()
+        runner.close()
     return report
+
+
+class _Runner:
+    """One coordinator for a built-in task (its env reused); for a scene, one env per demo,
+    since each demo's goal is its own task."""
+
+    def __init__(self, task: str, scene: Path | None) -> None:
+        self.scene = scene
+        self.coordinator: Coordinator | None = None
+        if scene is None:
+            env_id = check_task(task)
+            env = make(env_id, **RETARGET_ENV_KWARGS).unwrapped
+            self.coordinator = Coordinator(env, env_id, env_kwargs=RETARGET_ENV_KWARGS)  # type: ignore[arg-type]
+
+    def run(self, name: str, demo: Demo, seed: int) -> RetargetResult:
+        if self.coordinator is not None:
+            self.coordinator.seed = seed
+            return self.coordinator.run(demo)
+        kwargs = {"scene": str(self.scene), "demo": name, **RETARGET_ENV_KWARGS}
+        env = make(SCENE_ENV_ID, **kwargs).unwrapped
+        try:
+            return Coordinator(env, SCENE_ENV_ID, env_kwargs=kwargs, seed=seed).run(demo)  # type: ignore[arg-type]
+        finally:
+            env.close()
+
+    def close(self) -> None:
+        if self.coordinator is not None:
+            self.coordinator.env.close()
