@@ -171,7 +171,7 @@ def _cmd_generate(args: argparse.Namespace) -> int:
         raise DemoBridgeError("give exactly one of --task NAME or --scene SCENE.yaml")
     if args.scene is not None:
         args.scene = str(Path(args.scene).resolve())
-    name = args.task or Path(args.scene).stem
+    name = args.task or Path(str(args.scene)).stem
     report = generate(
         args.task or "",
         args.demos,
