@@ -8,7 +8,9 @@
   the frames after the last one on which the object was away from its final resting place.
 - A hold whose essence is a pose in the air (a pour: a long pause with the object tilted
   more than ``air_min_tilt_rad``, off its support) adds an **air goal**: that pose, held for
-  ``air_fraction`` of the demonstrated pause, at some time in the episode.
+  ``air_fraction`` of the demonstrated pause, at some time in the episode. An air pose
+  beyond the arm's reach from the scene's robot base (``demobridge_env.robot.reach``; a
+  drink raised to the face) is recorded but not required.
 
 Success, at one instant: every moved object at rest, within ``position_m`` of its goal, its
 up axis within ``up_axis_rad`` of the goal's (and, for an object that is not symmetric about
@@ -33,6 +35,7 @@ from demobridge_env.demo import Demo
 from demobridge_env.demo_io import check_objects, validate_demo
 from demobridge_env.errors import InvalidDemoError
 from demobridge_env.pose import Pose
+from demobridge_env.robot.reach import in_reach
 from demobridge_env.scene.spec import SceneSpec
 from demobridge_env.scene_view import SceneView
 from demobridge_env.task import Task, TaskInfo
@@ -74,6 +77,7 @@ class AirGoal:
     T_world_object: Pose
     hold_s: float  # how long the pose must be held (a fraction of the demonstrated pause)
     demonstrated_s: float
+    required: bool = True  # False: beyond the arm's reach (``demobridge_env.robot.reach``)
 
 
 @dataclass(frozen=True)
@@ -122,7 +126,7 @@ def _motion(
 
 def _air_goal(
     poses: NDArray[np.float64], start: Pose, first: int, last: int, fps: float,
-    tol: DemoGoalTolerances,
+    tol: DemoGoalTolerances, T_world_base: Pose,
 ) -> AirGoal | None:  # fmt: skip
     path = poses[first : last + 1]
     dwell = find_dwell(path, fps)
@@ -135,7 +139,8 @@ def _air_goal(
     if pose.position[2] - start.position[2] < tol.air_min_height_m:
         return None
     seconds = (dwell[1] - dwell[0]) / fps
-    return AirGoal(pose, tol.air_fraction * seconds, seconds)
+    reachable = bool(in_reach(pose.position[None], T_world_base)[0])
+    return AirGoal(pose, tol.air_fraction * seconds, seconds, required=reachable)
 
 
 class DemoGoal(Task):
@@ -224,7 +229,9 @@ class DemoGoal(Task):
                     symmetric=symmetric_about_z(obj),
                     last_release_frame=int(release),
                     first_motion_frame=first,
-                    air=_air_goal(poses, start, first, release, demo.fps, tol),
+                    air=_air_goal(
+                        poses, start, first, release, demo.fps, tol, spec.robot.T_world_base
+                    ),
                 )
             )
         if not problems and not goals:
@@ -276,7 +283,7 @@ class DemoGoal(Task):
 
     # ------------------------------------------------------------------ episode memory
     def _air_goals(self) -> list[tuple[str, AirGoal]]:
-        return [(g.name, g.air) for g in self.goals if g.air is not None]
+        return [(g.name, g.air) for g in self.goals if g.air is not None and g.air.required]
 
     def reset_memory(self) -> None:
         n = len(self._air_goals())

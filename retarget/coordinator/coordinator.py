@@ -253,6 +253,8 @@ class Coordinator(PhaseSteps):
                             pause_raise_m=dz,
                             pause_untilt_deg=deg,
                         )
+            if hold.dwell is not None:  # last: leave out a pause that cannot be reproduced
+                yield Option("goal only, no pause", follow_demo=False, skip_pause=True)
             for yaw in retries.place_yaw_offsets_deg:
                 if yaw:  # looser: put the object down at another heading
                     yield Option(

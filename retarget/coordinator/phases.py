@@ -72,6 +72,7 @@ class Option:
     yaw_deg: float = 0.0
     pause_raise_m: float = 0.0
     pause_untilt_deg: float = 0.0
+    skip_pause: bool = False  # carry the object to its place without the demonstrated pause
 
 
 class RepeatedLeg(DemoBridgeError):
@@ -278,7 +279,7 @@ class PhaseSteps:
         path = reachable_object_path(
             lift_touchdowns(demonstrated, floor_z), T_object_tcp, self._base
         )
-        if hold.dwell is None:
+        if hold.dwell is None or option.skip_pause:
             legs = [(path, preplace, 0.0)]
         else:  # go to the pause, keep still as long as the demonstration did, go on
             d0, d1 = hold.dwell

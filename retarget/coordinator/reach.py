@@ -7,10 +7,11 @@ Two documented rules alter a demonstrated object path before the robot follows i
    above and last return below ``floor + TOUCHDOWN_CLEARANCE_M`` (the floor is the lower of
    its start and place heights), no nearly upright pose goes lower than that.
 2. **Out of reach.** A pose whose grasp point (the TCP) lies outside the arm's reachable
-   shell, ``REACH_MIN_M``..``REACH_MAX_M`` from the shoulder (joint 2, ``SHOULDER_M`` above
-   the base), is replaced by the nearest pose on that shell along the ray from the shoulder,
+   shell (``demobridge_env.robot.reach``: ``REACH_MIN_M``..``REACH_MAX_M`` from the
+   shoulder) is replaced by the nearest pose on that shell along the ray from the shoulder,
    keeping the demonstrated orientation. If the planner still cannot follow, the
-   coordinator's goal-only route takes over (and ``path_fidelity`` says so).
+   coordinator's looser options take over (goal-only routes, a pause raised or tilted less,
+   and last the pause left out), and ``path_fidelity`` says so.
 
 ``path_fidelity`` compares the executed object path with the demonstrated one: nDTW
 (``retarget.bench.metrics.ndtw``) and the largest deviation, the share of demonstrated poses
@@ -25,6 +26,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from demobridge_env.pose import Pose
+from demobridge_env.robot.reach import REACH_MAX_M, REACH_MIN_M, SHOULDER_M, reach_offsets, shoulder
 from retarget.bench.metrics import ndtw
 from retarget.coordinator.checks import path_deviation_m, peak_tilt_rad
 from retarget.coordinator.paths import thin
@@ -32,9 +34,6 @@ from tasks.poses import tilts_rad
 
 TOUCHDOWN_CLEARANCE_M = 0.03
 TOUCHDOWN_MAX_TILT_RAD = np.deg2rad(20.0)  # only a nearly upright object is set down
-SHOULDER_M = 0.333
-REACH_MAX_M = 0.75  # TCP from the shoulder, with room for any wrist orientation
-REACH_MIN_M = 0.22
 FIDELITY_POINTS = 200  # both paths are thinned to at most this many points for nDTW
 
 
@@ -53,18 +52,9 @@ def lift_touchdowns(path: NDArray[np.float64], floor_z: float) -> NDArray[np.flo
     return out
 
 
-def shoulder(T_world_base: Pose) -> NDArray[np.float64]:
-    return T_world_base.transform_points(np.array([[0.0, 0.0, SHOULDER_M]]))[0]
-
-
 def clamp_to_reach(tcp_positions: NDArray[np.float64], T_world_base: Pose) -> NDArray[np.float64]:
-    """Rule 2 on TCP positions ``(N, 3)``: the offsets ``(N, 3)`` that bring each into the
-    reachable shell (zero for those already in it)."""
-    s = shoulder(T_world_base)
-    d = tcp_positions - s
-    r = np.linalg.norm(d, axis=1, keepdims=True)
-    target = np.clip(r, REACH_MIN_M, REACH_MAX_M)
-    return np.asarray(d * (target / np.maximum(r, 1e-9)) - d)
+    """Rule 2 on TCP positions ``(N, 3)``: the offsets that bring each into the shell."""
+    return reach_offsets(tcp_positions, T_world_base)
 
 
 def reachable_object_path(
@@ -110,3 +100,6 @@ def path_fidelity(
         executed_peak_tilt_deg=float(np.rad2deg(peak_tilt_rad(executed[:, 3:]))),
         followed_demo=followed_demo,
     )
+
+
+__all__ = ["REACH_MAX_M", "REACH_MIN_M", "SHOULDER_M", "shoulder"]
