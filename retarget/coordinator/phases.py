@@ -72,7 +72,7 @@ class Option:
     yaw_deg: float = 0.0
     pause_raise_m: float = 0.0
     pause_untilt_deg: float = 0.0
-    skip_pause: bool = False  # carry the object to its place without the demonstrated pause
+    skip_pause: bool = False  # no demonstrated pause (its tilt is then reported, not checked)
 
 
 class RepeatedLeg(DemoBridgeError):
@@ -339,7 +339,7 @@ class PhaseSteps:
                     f"the {obj} strayed {deviation * 1e3:.0f} mm from the demonstrated path",
                     "grasp",
                 )
-        if hold.peak_tilt_rad > checks.follow_tilt_rad:
+        if hold.peak_tilt_rad > checks.follow_tilt_rad and not option.skip_pause:
             tilt = peak_tilt_rad(self._exec.recorder.object_quats(obj, mark))
             if tilt < hold.peak_tilt_rad - checks.follow_tilt_rad:
                 raise PhaseFailed(
