@@ -4,8 +4,9 @@ A body set in motion from rest by a hand leaves it smoothly: velocity and accele
 start at zero, so its displacement grows as ``(t - t0)^3`` at first (the leading term of a
 minimum-jerk profile, a standard model of human reaching). Around a coarse onset ``hint``,
 ``p(k) = p0 + c (k - k0)^3`` for ``k > k0`` and ``p0`` before is fitted by linear least
-squares (``p0, c`` in R^3) at every ``k0`` on a grid of ``ONSET_STEP_FRAMES``, and the
-``k0`` of least residual is the onset. Only valid (tracked) samples take part, so gaps and
+squares (``p0, c`` in R^3) at every ``k0`` on a grid of ``1 / ONSET_STEPS_PER_S`` s, and the
+``k0`` of least residual is the onset. Its windows are times, so it reads the same onset at
+15 fps as at 240 fps. Only valid (tracked) samples take part, so gaps and
 their interpolation do not bias it. The end of a motion is the onset of the reversed track.
 
 The cubic is only the leading term: fitted up to 2 cm into a 10 cm minimum-jerk move, it
@@ -18,10 +19,13 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-ONSET_STEP_FRAMES = 0.25
+from retarget.events.frames import frames
+
+ONSET_STEPS_PER_S = 120  # the grid of candidate onsets
 MIN_FIT_SAMPLES = 8
-GAP_FRAMES = 3  # a tracking gap longer than this just before the fit's last sample ...
-MIN_MOVING_SAMPLES = 6  # ... has the fit take in this many valid samples after it
+GAP_S = 0.1  # a tracking gap longer than this just before the fit's last sample ...
+MIN_MOVING_S = 0.2  # ... has the fit take in this long of valid samples after it
+STILL_MARGIN_S = 2 / 30  # ... and seeks the onset from this long before the last still one
 
 
 def motion_onset(
@@ -31,6 +35,7 @@ def motion_onset(
     earliest: int,
     fit_until_m: float = 0.02,
     lookback_frames: int = 30,
+    fps: float = 30.0,
 ) -> float:
     """Fractional frame, not before ``earliest``, where ``positions (T, 3)`` leave rest.
 
@@ -38,8 +43,8 @@ def motion_onset(
     before it (not before ``earliest``) up to the first valid frame after it that is
     ``fit_until_m`` from the resting position, where the cubic start still describes the
     motion. When a tracking gap covers the onset (it ends at that frame), the onset is sought
-    inside the gap and the fit takes in ``MIN_MOVING_SAMPLES`` valid frames after it. With
-    too few valid samples, ``hint``.
+    inside the gap and the fit takes in ``MIN_MOVING_S`` of valid frames after it. With
+    too few valid samples, ``hint``. ``fps`` is the rate of the track.
     """
     n = len(positions)
     lo = max(earliest, hint - lookback_frames)
@@ -48,25 +53,25 @@ def motion_onset(
         return float(hint)
     p_rest = np.median(positions[lo:hint][rest], axis=0)
     distance = np.linalg.norm(positions - p_rest, axis=1)
-    frames = np.arange(n)
-    after = np.flatnonzero((frames > hint) & valid)
-    far = np.flatnonzero((frames > hint) & valid & (distance > fit_until_m))
+    index = np.arange(n)
+    after = np.flatnonzero((index > hint) & valid)
+    far = np.flatnonzero((index > hint) & valid & (distance > fit_until_m))
     hi = int(far[0]) if len(far) else n - 1
     first_k0 = lo
     seen = lo + np.flatnonzero(valid[lo:hi])
-    if len(seen) and hi - seen[-1] > GAP_FRAMES:
+    if len(seen) and hi - seen[-1] > frames(GAP_S, fps):
         # A tracking gap hides the start: the motion began after the object was last seen
         # near rest, and the shape of the motion after the gap dates it within the gap.
         still = seen[distance[seen] < fit_until_m / 4]
-        first_k0 = max(lo, int(still[-1]) - 2) if len(still) else lo
+        first_k0 = max(lo, int(still[-1]) - frames(STILL_MARGIN_S, fps)) if len(still) else lo
         after = after[after >= hi]
-        hi = int(after[min(len(after), MIN_MOVING_SAMPLES) - 1])
-    ks = frames[lo : hi + 1][valid[lo : hi + 1]]
+        hi = int(after[min(len(after), frames(MIN_MOVING_S, fps)) - 1])
+    ks = index[lo : hi + 1][valid[lo : hi + 1]]
     if len(ks) < MIN_FIT_SAMPLES:
         return float(hint)
     y = positions[ks]
     best_k0, best_residual = float(hint), np.inf
-    for k0 in np.arange(first_k0, hi - 1, ONSET_STEP_FRAMES):
+    for k0 in np.arange(first_k0, hi - 1, fps / ONSET_STEPS_PER_S):
         design = np.column_stack([np.ones(len(ks)), np.clip(ks - k0, 0.0, None) ** 3])
         coef = np.linalg.lstsq(design, y, rcond=None)[0]
         residual = float(np.sum((design @ coef - y) ** 2))
@@ -82,11 +87,12 @@ def motion_end(
     latest: int,
     fit_until_m: float = 0.02,
     lookback_frames: int = 30,
+    fps: float = 30.0,
 ) -> float:
     """Fractional frame, not after ``latest``, where ``positions`` come to rest (``hint``: a
     frame just before): the onset of the reversed track."""
     last = len(positions) - 1
     k = motion_onset(
-        positions[::-1], valid[::-1], last - hint, last - latest, fit_until_m, lookback_frames
+        positions[::-1], valid[::-1], last - hint, last - latest, fit_until_m, lookback_frames, fps
     )
     return last - k

@@ -7,26 +7,26 @@ from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.ndimage import median_filter
 
 from demobridge_env.demo import Demo
 from demobridge_env.errors import DemoBridgeError
-from retarget.events.contact import STILL_WINDOW, ContactConfig, Hold, find_holds, palm_centres
+from retarget.events.contact import ContactConfig, Hold, find_holds, palm_centres, steady_speed
 from retarget.events.filtering import FilterConfig, filter_demo
+from retarget.events.frames import demo_rate, frames
 from retarget.events.skeleton import repair_skeleton
 
 PhaseKind = Literal["rest", "grasp", "transport", "release"]
 REACH_MPS = 0.08  # the reach starts when the hand moves faster than this ...
-REACH_FRAMES = 5  # ... for this many frames in a row
+REACH_S = 5 / 30  # ... for this long in a row
 
 
-def _motion_onset(speed: NDArray[np.float64], start: int, stop: int) -> int:
-    """First frame in [start, stop) that begins REACH_FRAMES frames of sustained motion."""
-    fast = speed[start:stop] > REACH_MPS
-    for i in range(len(fast) - REACH_FRAMES + 1):
-        if fast[i : i + REACH_FRAMES].all():
-            return start + i
-    return stop
+def _motion_onset(speed: NDArray[np.float64], start: int, stop: int, run: int) -> int:
+    """First frame in [start, stop) that begins ``run`` frames of sustained motion."""
+    fast = (speed[start:stop] > REACH_MPS).astype(np.int64)
+    if len(fast) < run:
+        return stop
+    sustained = np.flatnonzero(np.convolve(fast, np.ones(run, dtype=np.int64), "valid") == run)
+    return start + int(sustained[0]) if len(sustained) else stop
 
 
 @dataclass(frozen=True)
@@ -61,13 +61,14 @@ def extract_events(
             f"no grasp found in demo {demo.source!r}: no object moves together with the hand "
             f"(objects: {', '.join(demo.object_poses) or '(none)'})"
         )
-    speed = np.linalg.norm(np.gradient(palm_centres(keypoints), cleaned.t, axis=0), axis=1)
-    speed = median_filter(speed, size=STILL_WINDOW, mode="nearest")
+    fps = demo_rate(cleaned.t)
+    speed = steady_speed(palm_centres(keypoints), cleaned.t, fps)
+    run = frames(REACH_S, fps)
     phases: list[Phase] = []
     cursor = 0
     wrist = cleaned.wrist_pose
     for hold in holds:
-        reach_start = _motion_onset(speed, cursor, hold.grasp_frame)
+        reach_start = _motion_onset(speed, cursor, hold.grasp_frame, run)
         if reach_start > cursor:
             phases.append(
                 Phase("rest", cursor, reach_start - 1, None, None, wrist[cursor:reach_start])

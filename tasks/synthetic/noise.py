@@ -5,7 +5,9 @@ image and large along the viewing ray (depth), drifts slowly, puts joints hidden
 object (e.g. the fingers on the far side of a held mug) onto the object's visible face, i.e.
 pulled towards the camera, jumps now and then, and drops frames. An object tracker adds small
 pose noise and, for objects symmetric about their z axis, now and then reports the pose turned
-180 deg about that axis. ``apply_noise_with_events`` also returns where the rare events were.
+180 deg about that axis. Dropped runs and flips last as long at any frame rate (their lengths
+are given in frames at 30 fps); jitter and spikes are per frame. ``apply_noise_with_events``
+also returns where the rare events were.
 
 The wrist pose of the noisy demo is re-estimated from the noisy keypoints with
 ``estimate_wrist_pose``, as a real importer would; a dropped frame marks the hand and every
@@ -39,11 +41,11 @@ class NoiseModel:
     spike_prob: float = 0.01  # chance per frame of a whole-hand jump
     spike_m: tuple[float, float] = (0.05, 0.10)  # jump size, uniform in this range
     gap_rate_per_s: float = 0.2  # dropped-frame runs per second (Poisson)
-    gap_frames: tuple[int, int] = (3, 15)  # run length in frames, uniform inclusive
+    gap_frames: tuple[int, int] = (3, 15)  # run length in frames at 30 fps, uniform inclusive
     object_position_std_m: float = 0.003
     object_rotation_std_deg: float = 2.0
     flip_rate_per_s: float = 0.1  # symmetric flips (180 deg about object z) per object per second
-    flip_frames: tuple[int, int] = (3, 12)  # frames a flip lasts, uniform inclusive
+    flip_frames: tuple[int, int] = (3, 12)  # frames at 30 fps a flip lasts, uniform inclusive
 
     def __post_init__(self) -> None:
         problems = []
@@ -72,12 +74,13 @@ class NoiseEvents:
     occluded: NDArray[np.bool_]  # (T, 21) joints pulled towards the camera
 
 
-def _runs(n: int, rate_per_frame: float, lengths: tuple[int, int], rng: np.random.Generator
-          ) -> NDArray[np.bool_]:  # fmt: skip
+def _runs(n: int, rate_per_frame: float, lengths: tuple[int, int], rng: np.random.Generator,
+          fps: float) -> NDArray[np.bool_]:  # fmt: skip
+    """Random runs of True; ``lengths`` are frames at 30 fps, scaled to last as long at ``fps``."""
     mask = np.zeros(n, dtype=bool)
     for _ in range(rng.poisson(rate_per_frame * n)):
         start, length = rng.integers(0, n), rng.integers(lengths[0], lengths[1] + 1)
-        mask[start : start + length] = True
+        mask[start : start + max(1, round(int(length) * fps / 30.0))] = True
     return mask
 
 
@@ -138,7 +141,7 @@ def apply_noise_with_events(
     for spike in spikes:
         direction = rng.standard_normal(3)
         kp[spike] += rng.uniform(*model.spike_m) * direction / np.linalg.norm(direction)
-    gaps = _runs(n, model.gap_rate_per_s * dt, model.gap_frames, rng)
+    gaps = _runs(n, model.gap_rate_per_s * dt, model.gap_frames, rng, demo.fps)
     if gaps.all():
         gaps[0] = False
     wrist, hand_valid = estimate_wrist_pose(kp)
@@ -148,7 +151,7 @@ def apply_noise_with_events(
         noisy = poses.copy()
         noisy[:, :3] += model.object_position_std_m * rng.standard_normal((n, 3))
         rotvecs = np.deg2rad(model.object_rotation_std_deg) * rng.standard_normal((n, 3))
-        flipped = _runs(n, model.flip_rate_per_s * dt, model.flip_frames, rng)
+        flipped = _runs(n, model.flip_rate_per_s * dt, model.flip_frames, rng, demo.fps)
         for k in range(n):
             q = Pose(quat_wxyz=_rotvec_quat(rotvecs[k])) @ Pose(quat_wxyz=poses[k, 3:])
             if flipped[k]:
