@@ -189,6 +189,26 @@ def _cmd_generate(args: argparse.Namespace) -> int:
     return 0 if report.exported else 1
 
 
+def _cmd_synth(args: argparse.Namespace) -> int:
+    from demobridge_env.demo_io import save_demo
+    from demobridge_env.scene.loader import save_scene
+    from tasks.synthetic.patterns import PATTERNS, pattern_demo
+
+    if args.pattern not in PATTERNS:
+        raise DemoBridgeError(f"unknown pattern {args.pattern!r}; valid: {', '.join(PATTERNS)}")
+    case = pattern_demo(args.pattern, args.seed)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    save_scene(case.scene, out / "scene.yaml")
+    save_demo(case.demo if not args.clean else case.clean, out / "demo.npz")
+    holds = ", ".join(f"{h.object_name} {h.grasp_frame}-{h.release_frame}" for h in case.holds)
+    print(
+        f"wrote {out / 'scene.yaml'} and {out / 'demo.npz'} ({args.pattern}, seed {args.seed}, "
+        f"{case.demo.num_frames} frames at {case.fps:g} fps; true holds: {holds})"
+    )
+    return 0
+
+
 def _cmd_envs(args: argparse.Namespace) -> int:
     from demobridge_env import ENV_IDS
 
@@ -246,6 +266,16 @@ def build_parser() -> argparse.ArgumentParser:
     gen.add_argument("--image-size", type=int, default=224)
     gen.add_argument("--resume", action="store_true", help="append to an existing dataset")
     gen.set_defaults(func=_cmd_generate)
+
+    synth = sub.add_parser(
+        "synth",
+        help="write a synthetic real-track pattern demo and its scene (scene.yaml, demo.npz)",
+    )
+    synth.add_argument("--pattern", required=True, help="e.g. two_objects, touchdowns, regrasp")
+    synth.add_argument("--seed", type=int, default=0)
+    synth.add_argument("--out", required=True, help="folder to write")
+    synth.add_argument("--clean", action="store_true", help="without the tracking noise")
+    synth.set_defaults(func=_cmd_synth)
 
     envs = sub.add_parser("envs", help="list the registered env ids")
     envs.set_defaults(func=_cmd_envs)
