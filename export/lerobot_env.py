@@ -8,6 +8,9 @@ the command line. The second one fits our layout::
     lerobot-eval --env.discover_packages_path=export --env.type=demobridge \\
         --env.task=MugOnPlate-v0 --policy.path=... --eval.n_episodes=10
 
+Any scene with its demo's goal: ``--env.task=Scene-v0 --env.scene=run/scene.yaml
+--env.demo=run/demo.npz`` (a ``retarget --scene`` run folder holds both).
+
 ``import export`` registers the config too, for Python callers.
 
 The env's observations already follow LeRobot's gym convention: ``agent_pos`` becomes
@@ -60,6 +63,8 @@ class DemoBridgeEnvConfig(EnvConfig):
     image_size: int = 224
     episode_length: int | None = None  # None: the env id's max_episode_steps
     terminate_on_success: bool = True
+    scene: str | None = None  # Scene-v0: the scene spec YAML ...
+    demo: str | None = None  # ... and the demo whose own goal is the task
     features: dict[str, PolicyFeature] = field(default_factory=dict)
     features_map: dict[str, str] = field(default_factory=dict)
 
@@ -117,6 +122,10 @@ class DemoBridgeEnvConfig(EnvConfig):
         if self.obs_type == "pixels_agent_pos":
             kwargs["cameras"] = list(self.cameras)
             kwargs["image_size"] = (self.image_size, self.image_size)
+        if self.scene is not None:
+            kwargs["scene"] = self.scene
+        if self.demo is not None:
+            kwargs["demo"] = self.demo
         if self.episode_length is not None:
             kwargs["max_episode_steps"] = self.episode_length
         return kwargs

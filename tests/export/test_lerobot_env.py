@@ -81,3 +81,24 @@ def test_lerobot_eval_runs_a_random_act_policy_and_reports_pc_success(tmp_path: 
     assert overall["n_episodes"] == 2
     assert 0.0 <= overall["pc_success"] <= 100.0
     assert "pc_success" in result.stdout + result.stderr
+
+
+def test_scene_env_with_a_demo_goal_through_the_config(tmp_path: Path) -> None:
+    from demobridge_env.demo_io import save_demo
+    from demobridge_env.scene.loader import save_scene
+    from tasks.mug_on_plate import MugOnPlate
+    from tasks.synthetic.demos import noisy_synthetic_demo
+
+    save_scene(MugOnPlate().scene(), tmp_path / "scene.yaml")
+    save_demo(noisy_synthetic_demo("mug_on_plate", 0)[0], tmp_path / "demo.npz")
+    cfg = DemoBridgeEnvConfig(
+        task="Scene-v0", obs_type="state", scene=str(tmp_path / "scene.yaml"),
+        demo=str(tmp_path / "demo.npz"),
+    )  # fmt: skip
+    envs = cfg.create_envs(n_envs=1)["demobridge"][0]
+    try:
+        _, info = envs.reset(seed=[0], options={NEW_ROLLOUT_OPTION: True})
+        assert list(info["is_success"]) == [False]  # the mug starts away from its goal
+        assert "mug" in envs.call("task_description")[0]
+    finally:
+        envs.close()
