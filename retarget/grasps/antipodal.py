@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from retarget.grasps.mesh import ObjectGeometry, ray_hits
+from retarget.grasps.mesh import ObjectGeometry
 
 
 @dataclass(frozen=True)
@@ -45,7 +45,7 @@ def antipodal_pairs(
     """Sample the outer surface and keep the antipodal pairs within ``[min, max]`` width."""
     p1, n1, _ = geometry.sample_outer_surface(num_samples, nudge_m, seed)
     d = -n1
-    ray, face, t = ray_hits(geometry.mesh.triangles, p1, d, max_width_m)
+    ray, face, t = geometry.ray_hits(p1, d, max_width_m)
     n2 = np.asarray(geometry.mesh.face_normals[face])
     cos_cone = 1.0 / np.sqrt(1.0 + friction_coefficient**2)
     leaving = np.sum(n2 * d[ray], axis=-1) >= cos_cone

@@ -27,11 +27,10 @@ from demobridge_env.paths import configs_dir
 from demobridge_env.pose import Pose
 from demobridge_env.robot.panda_constants import GRIPPER_MAX_OPENING_M
 from demobridge_env.scene.spec import ObjectSpec
-from retarget.grasps.antipodal import antipodal_pairs, tcp_frames
+from retarget.grasps import cache
 from retarget.grasps.gripper import panda_gripper
 from retarget.grasps.mesh import ObjectGeometry, object_geometry
-
-_CHUNK_POINTS = 400_000  # candidates x points per collision block
+from retarget.grasps.sampling import ObjectFrameGrasps, object_frame_grasps
 
 
 @dataclass(frozen=True)
@@ -39,6 +38,7 @@ class GraspConfig:
     """Grasp sampling and ranking settings. ``load()`` reads ``configs/grasps.yaml``."""
 
     num_surface_samples: int = 250
+    max_surface_samples: int = 2000
     num_approaches: int = 12
     friction_coefficient: float = 0.5
     min_width_m: float = 0.004
@@ -50,6 +50,7 @@ class GraspConfig:
     angle_weight_m_per_rad: float = 0.05
     closing_weight_m_per_rad: float = 0.01
     max_candidates: int = 64
+    cache: bool = True
 
     def __post_init__(self) -> None:
         problems = []
@@ -64,6 +65,11 @@ class GraspConfig:
                      "angle_weight_m_per_rad", "closing_weight_m_per_rad"):  # fmt: skip
             if getattr(self, name) < 0:
                 problems.append(f"{name} must be >= 0, got {getattr(self, name)}")
+        if self.max_surface_samples < self.num_surface_samples:
+            problems.append(
+                f"max_surface_samples ({self.max_surface_samples}) must be >= "
+                f"num_surface_samples ({self.num_surface_samples})"
+            )
         if not self.min_width_m < self.max_width_m:
             problems.append(
                 f"min_width_m ({self.min_width_m}) must be below GRIPPER_MAX_OPENING_M - "
@@ -94,35 +100,6 @@ class GraspCandidate:
 
     def T_world_tcp(self, T_world_object: Pose) -> Pose:
         return T_world_object @ self.T_object_tcp
-
-
-def _penetrating(
-    geometry: ObjectGeometry,
-    T_object_tcp: NDArray[np.float64],
-    opening_m: NDArray[np.float64],
-    cfg: GraspConfig,
-) -> NDArray[np.bool_]:
-    """Whether the open gripper's surface points fall inside the object (its voxel grid).
-
-    The fingers are tested first and the hand only for the frames that pass; the point
-    spacing is below the thinnest object feature the tasks have (a 5 mm wall).
-    """
-    gripper = panda_gripper()
-    occupancy = geometry.union_occupancy
-    hit = np.zeros(len(T_object_tcp), dtype=bool)
-    for fingers, spacing in ((True, cfg.finger_spacing_m), (False, cfg.hand_spacing_m)):
-        points, slide = gripper.surface_points(spacing, fingers=fingers)
-        points32, slide32 = points.astype(np.float32), slide.astype(np.float32)
-        todo = np.flatnonzero(~hit)
-        per_block = max(1, _CHUNK_POINTS // len(points))
-        for s in range(0, len(todo), per_block):
-            idx = todo[s : s + per_block]
-            # float32 (sub-micrometre error here) halves the cost of the big arrays.
-            T, w = T_object_tcp[idx].astype(np.float32), opening_m[idx].astype(np.float32)
-            local = points32[None] + w[:, None, None] * slide32[None]  # (C, N, 3) TCP frame
-            in_object = local @ T[:, :3, :3].transpose(0, 2, 1) + T[:, None, :3, 3]
-            hit[idx] = occupancy.contains(in_object).any(axis=-1)
-    return hit
 
 
 def _angle(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -161,28 +138,23 @@ def grasp_candidates(
 
     ``T_world_tcp_demo`` is the demonstrated TCP at contact (e.g. from
     ``retarget.hand_gripper``); each candidate's closing axis is signed to agree with it.
-    ``geometry`` may be passed to reuse ``object_geometry(obj)`` across calls. The same
-    arguments and seed give the same list.
+    ``geometry`` may be passed to reuse ``object_geometry(obj)`` across calls. For an
+    object with mesh parts the object-frame grasps are cached on disk (``cache.py``; off
+    with ``config.cache``), and a hit needs no geometry at all. The same arguments and seed
+    give the same list.
     """
     cfg = config or GraspConfig()
     limit = max_candidates if max_candidates is not None else cfg.max_candidates
-    geom = geometry or object_geometry(obj)
-    rng = np.random.default_rng(seed)
-    pairs = antipodal_pairs(geom, cfg.num_surface_samples, cfg.friction_coefficient,
-                            cfg.min_width_m, cfg.max_width_m, cfg.surface_nudge_m,
-                            seed)  # fmt: skip
-    if len(pairs) == 0:
+    grasps = _object_frame(obj, cfg, seed, geometry)
+    if len(grasps.pair) == 0:
         return []
-    T_object_tcp, pair = tcp_frames(pairs, cfg.num_approaches, rng)
-    width = pairs.width_m[pair]
-    opening = np.minimum(width + 2.0 * cfg.finger_clearance_m, GRIPPER_MAX_OPENING_M)
+    pairs, pair = grasps.pairs, grasps.pair
+    T_object_tcp = grasps.T_object_tcp.copy()
+    width, opening = pairs.width_m[pair], grasps.opening_m(cfg.finger_clearance_m)
 
     T_wo = T_world_object.as_matrix()
     low = panda_gripper().lowest_point(T_wo @ T_object_tcp, opening)
     ok = low >= table_z + cfg.table_clearance_m
-    idx = np.flatnonzero(ok)
-    ok[idx] = ~_penetrating(geom, T_object_tcp[idx], opening[idx], cfg)
-
     T_object_tcp, pair, width, opening = T_object_tcp[ok], pair[ok], width[ok], opening[ok]
     T_object_demo = None
     flip: NDArray[np.bool_] = np.zeros(len(pair), dtype=bool)
@@ -205,3 +177,16 @@ def grasp_candidates(
         )
         for i in order
     ]
+
+
+def _object_frame(
+    obj: ObjectSpec, cfg: GraspConfig, seed: int, geometry: ObjectGeometry | None
+) -> ObjectFrameGrasps:
+    key = cache.cache_key(obj, cfg, seed) if cfg.cache else None
+    cached = cache.read(key) if key is not None else None
+    if cached is not None:
+        return cached
+    grasps = object_frame_grasps(geometry or object_geometry(obj), cfg, seed)
+    if key is not None:
+        cache.write(key, grasps)
+    return grasps

@@ -1,12 +1,14 @@
 """An object's solid geometry for grasp sampling: its triangle surface, inside tests, ray casts.
 
 The task objects are unions of overlapping primitives (a mug is 16 box staves, a disc and a
-handle), so the concatenated part meshes have faces inside the solid. ``ObjectGeometry`` keeps
-every part's own inside test (exact for primitives; a voxel occupancy grid for mesh parts) and
-tells a point on the union's outer surface from an internal one: a point on part ``i``'s
-surface is outside the union when, nudged a little along its outward normal, it lies in no
-other part. No boolean-union engine is needed (none is installed), and ray casts are done in
-numpy (trimesh's need rtree, which is not installed either).
+handle), and a scanned object's collision mesh is often a union of overlapping convex pieces,
+so the concatenated part meshes have faces inside the solid. ``ObjectGeometry`` keeps every
+part's own inside test (exact for primitives; a voxel occupancy grid, and an exact test by
+signed crossings, for mesh parts) and tells a point on the union's outer surface from an
+internal one: a point is outside the union when, nudged a little along its outward normal,
+it lies in no other primitive and in no mesh part. No boolean-union engine is needed (none is
+installed), and ray casts are done in numpy on uniform grids (``raycast.py``), so they cost
+about the triangles near each ray, not rays x faces.
 
 Everything is in the object frame (``ObjectSpec``'s), metres.
 """
@@ -23,17 +25,19 @@ from numpy.typing import NDArray
 from demobridge_env.errors import MeshLoadError
 from demobridge_env.scene.meshes import load_mesh
 from demobridge_env.scene.spec import ObjectSpec, PartSpec
+from retarget.grasps.raycast import ColumnIndex, TriangleGrid
 
 CYLINDER_SECTIONS = 64
 SPHERE_SUBDIVISIONS = 3
 MESH_VOXEL_PITCH_M = 0.002
 UNION_VOXEL_PITCH_M = 0.0015
-_RAY_CHUNK_ELEMENTS = 400_000  # rays x faces per numpy block
+# Vertical lines are shifted off round coordinates, so that none runs along a mesh edge.
+_COLUMN_SHIFT = np.array([1.37e-6, 2.71e-6, 0.0])
 
 
 @dataclass(frozen=True)
 class _Occupancy:
-    """A mesh part's inside test: a boolean voxel grid in the part frame."""
+    """A boolean voxel grid in a part's (or the object's) frame."""
 
     origin: NDArray[np.float64]  # (3,) the centre of voxel (0, 0, 0)
     pitch_m: float
@@ -49,24 +53,44 @@ class _Occupancy:
         return np.asarray(self.filled.ravel()[flat])
 
 
-def _occupancy(mesh: trimesh.Trimesh, pitch_m: float) -> _Occupancy:
-    """Fill voxels by the parity of crossings along vertical lines through their centres."""
-    # Columns are shifted off any round coordinate so that no line runs along an edge.
-    lo = mesh.bounds[0] - pitch_m + np.array([1.37e-6, 2.71e-6, 0.0])
-    hi = mesh.bounds[1] + pitch_m
-    n = np.ceil((hi - lo) / pitch_m).astype(int) + 1
-    xs, ys, zs = (lo[i] + pitch_m * np.arange(n[i]) for i in range(3))
-    gx, gy = np.meshgrid(xs, ys, indexing="ij")
-    origins = np.column_stack([gx.ravel(), gy.ravel(), np.full(gx.size, lo[2] - pitch_m)])
-    dirs = np.tile([0.0, 0.0, 1.0], (len(origins), 1))
-    ray, _, t = ray_hits(mesh.triangles, origins, dirs, float(hi[2] - lo[2] + 2 * pitch_m))
-    z_hit = origins[ray, 2] + t
-    # Crossings below each voxel centre, per column; odd means inside.
-    below = (z_hit[:, None] < zs[None, :]).astype(np.int64)  # (hits, nz)
-    counts = np.zeros((len(origins), n[2]), dtype=np.int64)
-    np.add.at(counts, ray, below)
-    filled = (counts % 2 == 1).reshape(n[0], n[1], n[2])
-    return _Occupancy(origin=lo, pitch_m=pitch_m, filled=filled)
+class _MeshSolid:
+    """A mesh part's solid, in the part frame, told by signed crossings of vertical lines.
+
+    Going up a vertical line, a face whose outward normal points down is a way in and one
+    pointing up a way out; a point is inside when more ways in than out lie below it. For a
+    closed mesh that is the crossing parity; for a scan made of overlapping closed pieces (a
+    convex decomposition) it is their union, where parity would hollow the overlaps out.
+    """
+
+    def __init__(self, mesh: trimesh.Trimesh) -> None:
+        self.bounds = np.asarray(mesh.bounds)
+        self.index = ColumnIndex(mesh.triangles)
+        orientation = 1.0 if float(mesh.volume) >= 0.0 else -1.0  # an inside-out file
+        self.way_in = -orientation * np.sign(np.asarray(mesh.face_normals)[:, 2])
+
+    def contains(self, points: NDArray[np.float64]) -> NDArray[np.bool_]:
+        """Exact inside test for points ``(..., 3)``."""
+        flat = points.reshape(-1, 3)
+        query, face, z = self.index.crossings(flat[:, :2] + _COLUMN_SHIFT[:2])
+        below = z < flat[query, 2]
+        depth = np.bincount(query[below], self.way_in[face[below]], minlength=len(flat))
+        return np.asarray(depth > 0.5).reshape(points.shape[:-1])
+
+    def occupancy(self, pitch_m: float) -> _Occupancy:
+        """The solid on a grid of voxel centres padded by a pitch all round."""
+        lo = self.bounds[0] - pitch_m + _COLUMN_SHIFT
+        hi = self.bounds[1] + pitch_m
+        n = np.ceil((hi - lo) / pitch_m).astype(int) + 1
+        xs, ys, zs = (lo[i] + pitch_m * np.arange(n[i]) for i in range(3))
+        gx, gy = np.meshgrid(xs, ys, indexing="ij")
+        column, face, z = self.index.crossings(np.column_stack([gx.ravel(), gy.ravel()]))
+        # Each crossing counts for the voxel centres above it: add it at the first of them
+        # and sum up each column.
+        first = np.searchsorted(zs, z, side="right")
+        depth = np.zeros((gx.size, n[2] + 1))
+        np.add.at(depth, (column, first), self.way_in[face])
+        filled = np.cumsum(depth[:, :-1], axis=1) > 0.5
+        return _Occupancy(origin=lo, pitch_m=pitch_m, filled=filled.reshape(n[0], n[1], n[2]))
 
 
 def _part_mesh(part: PartSpec, where: str) -> trimesh.Trimesh:
@@ -103,6 +127,7 @@ class ObjectGeometry:
     face_part: NDArray[np.int64]
     T_part_object: NDArray[np.float64]  # (P, 4, 4)
     occupancy: tuple[_Occupancy | None, ...]
+    solids: tuple[_MeshSolid | None, ...]
 
     def _part_contains(
         self, i: int, points: NDArray[np.float64], margin_m: float
@@ -165,8 +190,28 @@ class ObjectGeometry:
         part: NDArray[np.int64],
         nudge_m: float,
     ) -> NDArray[np.bool_]:
-        """Surface points of ``part`` that are on the union's outside (not buried in another)."""
-        return ~self.contains(points + nudge_m * normals, exclude_part=part)
+        """Surface points of ``part`` that are on the union's outside: nudged out along their
+        normals, in no other primitive part and in no mesh part (its own included, since a
+        mesh may hold overlapping pieces)."""
+        nudged = points + nudge_m * normals
+        buried = np.zeros(points.shape[:-1], dtype=bool)
+        for i, solid in enumerate(self.solids):
+            if solid is None:
+                buried |= self._part_contains(i, nudged, 0.0) & (part != i)
+            else:
+                T = self.T_part_object[i]
+                buried |= solid.contains(nudged @ T[:3, :3].T + T[:3, 3])
+        return ~buried
+
+    @functools.cached_property
+    def _grid(self) -> TriangleGrid:
+        return TriangleGrid(self.mesh.triangles)
+
+    def ray_hits(
+        self, origins: NDArray[np.float64], directions: NDArray[np.float64], max_distance_m: float
+    ) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.float64]]:
+        """Every crossing of ``mesh`` by the rays (see ``raycast.TriangleGrid.ray_hits``)."""
+        return self._grid.ray_hits(origins, directions, max_distance_m)
 
     def sample_outer_surface(
         self, count: int, nudge_m: float, seed: int
@@ -182,14 +227,18 @@ class ObjectGeometry:
 
 def object_geometry(obj: ObjectSpec) -> ObjectGeometry:
     """Build ``ObjectGeometry`` for ``obj``; raises ``MeshLoadError`` for a bad mesh part."""
-    meshes, face_part, transforms, occupancy = [], [], [], []
+    meshes, face_part, transforms = [], [], []
+    occupancy: list[_Occupancy | None] = []
+    solids: list[_MeshSolid | None] = []
     for i, part in enumerate(obj.parts):
         where = f"object {obj.name!r} part {i} ({part.kind})"
         local = _part_mesh(part, where)
         if len(local.faces) == 0:
             raise MeshLoadError(f"{where}: the mesh has no faces")
         T_object_part = part.T_object_part.as_matrix()
-        occupancy.append(_occupancy(local, MESH_VOXEL_PITCH_M) if part.kind == "mesh" else None)
+        solid = _MeshSolid(local) if part.kind == "mesh" else None
+        solids.append(solid)
+        occupancy.append(solid.occupancy(MESH_VOXEL_PITCH_M) if solid is not None else None)
         meshes.append(local.copy().apply_transform(T_object_part))
         face_part.append(np.full(len(local.faces), i, dtype=np.int64))
         transforms.append(np.linalg.inv(T_object_part))
@@ -203,42 +252,5 @@ def object_geometry(obj: ObjectSpec) -> ObjectGeometry:
         face_part=np.concatenate(face_part),
         T_part_object=np.stack(transforms),
         occupancy=tuple(occupancy),
-    )
-
-
-def ray_hits(
-    triangles: NDArray[np.float64],
-    origins: NDArray[np.float64],
-    directions: NDArray[np.float64],
-    max_distance_m: float,
-) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.float64]]:
-    """Every ray-triangle crossing with ``0 < t <= max_distance_m`` (Moller-Trumbore).
-
-    ``triangles`` ``(F, 3, 3)``, ``origins`` and unit ``directions`` ``(R, 3)``. Returns the
-    ray index, face index and distance of each crossing, ordered by ray then face.
-    """
-    v0 = triangles[:, 0]
-    e1, e2 = triangles[:, 1] - v0, triangles[:, 2] - v0
-    chunk = max(1, _RAY_CHUNK_ELEMENTS // max(1, len(triangles)))
-    rays, faces, dists = [], [], []
-    for start in range(0, len(origins), chunk):
-        o, d = origins[start : start + chunk, None], directions[start : start + chunk, None]
-        pvec = np.cross(d, e2[None])
-        det = np.sum(e1[None] * pvec, axis=-1)
-        parallel = np.abs(det) < 1e-15
-        inv = 1.0 / np.where(parallel, 1.0, det)
-        tvec = o - v0[None]
-        u = np.sum(tvec * pvec, axis=-1) * inv
-        qvec = np.cross(tvec, e1[None])
-        v = np.sum(d * qvec, axis=-1) * inv
-        t = np.sum(e2[None] * qvec, axis=-1) * inv
-        hit = ~parallel & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > 1e-9) & (t <= max_distance_m)
-        r, f = np.nonzero(hit)
-        rays.append(r + start)
-        faces.append(f)
-        dists.append(t[r, f])
-    return (
-        np.concatenate(rays).astype(np.int64),
-        np.concatenate(faces).astype(np.int64),
-        np.concatenate(dists),
+        solids=tuple(solids),
     )

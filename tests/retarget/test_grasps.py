@@ -12,9 +12,16 @@ import trimesh
 from demobridge_env.errors import InvalidConfigError, MeshLoadError
 from demobridge_env.pose import Pose
 from demobridge_env.robot import panda_constants as pc
+from demobridge_env.scene.meshes import CACHE_ENV_VAR
 from demobridge_env.scene.spec import ObjectSpec, PartSpec
-from retarget.grasps import GraspCandidate, GraspConfig, grasp_candidates, object_geometry
-from retarget.grasps.mesh import ray_hits
+from retarget.grasps import (
+    GraspCandidate,
+    GraspConfig,
+    candidates,
+    grasp_candidates,
+    object_geometry,
+)
+from retarget.grasps.raycast import moller_trumbore, ray_hits
 from retarget.hand_gripper import hand_to_gripper
 from tasks import cup_stack, mug_on_plate, pour_milk
 from tasks.synthetic.demos import synthetic_demo
@@ -25,6 +32,13 @@ TASK_OBJECTS = {
     "carton": (pour_milk.PourMilk, "carton"),
 }
 GRIPPER_BODIES = ("link7", "hand", *pc.FINGER_BODY_NAMES)
+
+
+@pytest.fixture(autouse=True)
+def _grasp_cache(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    """Each test gets its own, empty disk cache."""
+    monkeypatch.setenv(CACHE_ENV_VAR, str(tmp_path / "cache"))
+    return tmp_path / "cache"
 
 
 def _task_object(name: str) -> tuple[ObjectSpec, float]:
@@ -259,6 +273,83 @@ def test_ray_hits_a_cube_at_its_faces() -> None:
     assert sorted(t[ray == 0].round(9).tolist()) == [0.9, 1.1]
     assert t[ray == 1].round(9).tolist() == [0.1]
     assert not np.any(ray == 2)
+
+
+def test_grid_ray_hits_match_a_test_of_every_face() -> None:
+    mesh = trimesh.creation.icosphere(subdivisions=4, radius=0.05)
+    mesh.vertices += 0.004 * np.random.default_rng(0).standard_normal(mesh.vertices.shape)
+    rng = np.random.default_rng(1)
+    origins = rng.uniform(-0.08, 0.08, size=(300, 3))
+    dirs = rng.standard_normal((300, 3))
+    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    ray, face, t = ray_hits(mesh.triangles, origins, dirs, 0.07)
+    tri = mesh.triangles
+    r_all, f_all = np.meshgrid(np.arange(300), np.arange(len(tri)), indexing="ij")
+    hit, t_all = moller_trumbore(tri[f_all.ravel()], origins[r_all.ravel()],
+                                 dirs[r_all.ravel()], 0.07)  # fmt: skip
+    assert len(ray) > 100
+    np.testing.assert_array_equal(ray, r_all.ravel()[hit])
+    np.testing.assert_array_equal(face, f_all.ravel()[hit])
+    np.testing.assert_allclose(t, t_all[hit], rtol=0, atol=1e-12)
+
+
+def _mesh_object(path: Path, scale: float = 1.0) -> ObjectSpec:
+    return ObjectSpec(
+        name="scan",
+        parts=(PartSpec(kind="mesh", mesh=path, scale=(scale,) * 3),),
+        T_world_object=Pose(np.array([0.5, 0.0, 0.0])),
+        mass_kg=0.1,
+    )
+
+
+def test_a_mesh_of_overlapping_pieces_is_solid_where_they_overlap(tmp_path: Path) -> None:
+    # Two closed boxes sharing x in [-0.01, 0.01], as in a convex decomposition: the crossing
+    # parity would call the overlap empty.
+    a = trimesh.creation.box(extents=[0.06, 0.03, 0.04])
+    a.apply_translation([-0.02, 0.0, 0.02])
+    b = a.copy()
+    b.apply_translation([0.04, 0.0, 0.0])
+    path = tmp_path / "pieces.obj"
+    trimesh.util.concatenate([a, b]).export(path)
+    geometry = object_geometry(_mesh_object(path))
+    probes = np.array([[0.0, 0.0, 0.02], [-0.04, 0.0, 0.02], [0.045, 0.0, 0.03], [0.0, 0.0, 0.05]])
+    assert geometry.contains(probes).tolist() == [True, True, True, False]
+    assert geometry.union_occupancy.contains(probes).tolist() == [True, True, True, False]
+    # The faces buried in the other box are not outer surface: no sample lands on them.
+    points, _, _ = geometry.sample_outer_surface(2000, 5e-4, seed=0)
+    assert len(points) > 0
+    buried = (np.abs(points[:, 0]) < 0.0095) & (np.abs(points[:, 1]) < 0.0145)
+    buried &= (points[:, 2] > 0.0005) & (points[:, 2] < 0.0395)
+    assert not buried.any()
+
+
+def test_mesh_grasps_are_cached_on_disk_and_keyed_by_file_and_scale(
+    tmp_path: Path, _grasp_cache: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    path = tmp_path / "block.obj"
+    trimesh.creation.box(extents=[0.05, 0.04, 0.10]).export(path)
+    obj = _mesh_object(path)
+    first = grasp_candidates(obj, obj.T_world_object, seed=0)
+    entries = sorted(_grasp_cache.glob("grasps/*.npz"))
+    assert len(entries) == 1
+    # A hit needs no geometry.
+    with monkeypatch.context() as patch:
+        patch.setattr(candidates, "object_geometry", None)
+        again = grasp_candidates(obj, obj.T_world_object, seed=0)
+    assert [g.T_object_tcp.as_array().tolist() for g in again] == [
+        g.T_object_tcp.as_array().tolist() for g in first
+    ]
+    grasp_candidates(_mesh_object(path, scale=0.9), obj.T_world_object, seed=0)
+    trimesh.creation.box(extents=[0.05, 0.03, 0.10]).export(path)
+    narrow = grasp_candidates(obj, obj.T_world_object, seed=0)
+    assert len(list(_grasp_cache.glob("grasps/*.npz"))) == 3
+    assert min(g.width_m for g in narrow) == pytest.approx(0.03, abs=1e-6)
+    # An unreadable entry is reported and computed again.
+    for entry in _grasp_cache.glob("grasps/*.npz"):
+        entry.write_bytes(b"not an npz")
+    with pytest.warns(RuntimeWarning, match="unreadable grasp cache"):
+        rebuilt = grasp_candidates(obj, obj.T_world_object, seed=0)
+    assert [g.width_m for g in rebuilt] == [g.width_m for g in narrow]
 
 
 def test_config_file_loads_and_rejects_bad_values(tmp_path: Path) -> None:
