@@ -9,11 +9,11 @@ frame the last (the object's motion window, as the robot must reproduce it). Per
    symmetric flips of the object's orientation cannot break a run.
 2. Consecutive runs are one hold while the hand stays with the object over the pause between
    them (a set-down while held, a pour, a pause in the carry): the palm-object distance
-   (median-filtered over ``still_window_s``) never grows more than ``stay_m`` beyond its value
-   at the ends of the pause nor past ``reach_m``, and the hand is never unseen for
-   ``unseen_s`` while the object is seen. A release is the opposite: the hand backs off or
-   leaves while the object stays, so a regrasp (release, grasp again) is two holds, and so
-   are holds of different objects.
+   (median-filtered over ``STILL_WINDOW_S``) never grows more than ``stay_m`` beyond its value
+   at the ends of the pause, nor past ``reach_m``, for ``leave_s`` in a row, and the hand is
+   never unseen for ``unseen_s`` while the object is seen. A release is the opposite: the
+   hand backs off or leaves while the object stays, so a regrasp (release, grasp again) is
+   two holds, and so are holds of different objects.
 3. A joined run is a hold if the hand is near (palm-object median distance under ``reach_m``
    over its moving frames) and moves with the object: over those frames the distance stays
    within ``keep_m`` of its median for 90% of them (a rigid grip keeps it; it needs no hand
@@ -59,7 +59,8 @@ class ContactConfig:
     reach_m: float = 0.25  # the object's origin within this of the palm while held
     keep_m: float = 0.06  # while it moves held, the palm-object distance stays this near its median
     stay_m: float = 0.04  # a pause is bridged while the palm stays this close to the object
-    unseen_s: float = 0.5  # ... and is never unseen this long while the object is seen
+    leave_s: float = 0.25  # ... never leaving that for this long
+    unseen_s: float = 0.5  # ... nor unseen this long while the object is seen
     min_hold_s: float = 0.3
     fit_until_m: float = 0.02  # the onset fit spans motion up to this far from rest
     lookback_s: float = 1.0  # ... and rest up to this long before it
@@ -70,7 +71,8 @@ class ContactConfig:
     def __post_init__(self) -> None:
         names = [
             "moving_mps", "min_run_s", "min_move_m", "reach_m", "keep_m", "stay_m",
-            "unseen_s", "fit_until_m", "lookback_s", "contact_s", "touchdown_s", "support_m",
+            "leave_s", "unseen_s", "fit_until_m", "lookback_s", "contact_s", "touchdown_s",
+            "support_m",
         ]  # fmt: skip
         problems = [
             f"{name} must be > 0, got {getattr(self, name)}"
@@ -130,11 +132,13 @@ class _Track:
     hand_gone: NDArray[np.bool_]  # (T,) hand untracked while the object is tracked
 
 
-def _hand_stays(track: _Track, a: int, b: int, cfg: ContactConfig, unseen: int) -> bool:
+def _hand_stays(track: _Track, a: int, b: int, cfg: ContactConfig, fps: float) -> bool:
     """Whether the hand stays with the object over the pause from frame ``a`` to ``b``."""
     d = track.distance[a : b + 1]
     limit = min(max(d[0], d[-1]) + cfg.stay_m, cfg.reach_m)
-    return bool(np.all(d <= limit)) and longest_run(track.hand_gone[a : b + 1]) < unseen
+    return longest_run(d > limit) < frames(cfg.leave_s, fps) and longest_run(
+        track.hand_gone[a : b + 1]
+    ) < frames(cfg.unseen_s, fps)
 
 
 def _groups(
@@ -148,10 +152,9 @@ def _groups(
         if b - a + 1 >= frames(cfg.min_run_s, fps)
         and np.max(np.linalg.norm(p[a : b + 1] - p[a], axis=1)) >= cfg.min_move_m
     ]
-    unseen = frames(cfg.unseen_s, fps)
     groups: list[list[tuple[int, int]]] = []
     for run in runs:
-        if groups and _hand_stays(track, groups[-1][-1][1], run[0], cfg, unseen):
+        if groups and _hand_stays(track, groups[-1][-1][1], run[0], cfg, fps):
             groups[-1].append(run)
         else:
             groups.append([run])

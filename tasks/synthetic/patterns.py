@@ -154,23 +154,31 @@ def _regrasp(s: _Scripter) -> None:
     _pick_place(s)
 
 
+def _tip(
+    s: _Scripter, start: Pose, lift_m: float, up: Pose, tilted: Pose,
+    pivot: tuple[float, float, float], hold_s: float, target: Pose,
+) -> tuple[HeldMove, ...]:  # fmt: skip
+    """Lift, carry to ``up`` (upright), tip to ``tilted`` about ``pivot`` (object frame),
+    stay there ``hold_s``, tip back, and set down on ``target``."""
+    return (
+        HeldMove(0.6 * s.scale, lifted(start, lift_m)),
+        HeldMove(1.5 * s.scale, up, 0.04),
+        HeldMove(1.0 * s.scale, tilted, 0.0, pivot),
+        HeldMove(hold_s, tilted, 0.0, pivot),
+        HeldMove(1.0 * s.scale, up, 0.0, pivot),
+        HeldMove(1.6 * s.scale, lifted(target, 0.10), 0.03),
+        HeldMove(0.7 * s.scale, target),
+    )
+
+
 def _drink(s: _Scripter) -> None:
     start, rng = s.poses["mug"], s.rng
     mouth_xyz = [rng.uniform(0.78, 0.9), 0.5 * start.position[1], rng.uniform(0.78, 0.86)]
     mouth = Pose(np.array(mouth_xyz), start.quat_wxyz)
-    rim = (0.0, 0.0, MUG.height_m)
+    rim = (0.0, 0.0, MUG.height_m)  # towards the person (+x), about the rim's centre
     tilted = tilt_about(mouth, rim, np.array([0.0, 1.0, 0.0]), np.deg2rad(rng.uniform(95, 105)))
-    target = s.spot("mug", 0.0)
-    moves = (
-        HeldMove(0.6 * s.scale, lifted(start, rng.uniform(0.08, 0.12))),
-        HeldMove(1.6 * s.scale, mouth, 0.05),
-        HeldMove(0.9 * s.scale, tilted, 0.0, rim),
-        HeldMove(float(rng.uniform(1.0, 2.0)), tilted, 0.0, rim),
-        HeldMove(0.9 * s.scale, mouth, 0.0, rim),
-        HeldMove(1.8 * s.scale, lifted(target, 0.10)),
-        HeldMove(0.7 * s.scale, target),
-    )
-    s.hold("mug", moves, s.rests())
+    lift_m, hold_s = rng.uniform(0.08, 0.12), float(rng.uniform(1.0, 2.0))
+    s.hold("mug", _tip(s, start, lift_m, mouth, tilted, rim, hold_s, s.spot("mug", 0.0)), s.rests())
 
 
 def _pour(s: _Scripter) -> None:
@@ -185,17 +193,31 @@ def _pour(s: _Scripter) -> None:
     over = Pose(edge - R @ np.array(lip), start.quat_wxyz)
     axis = np.cross([0.0, 0.0, 1.0], d)
     tilted = tilt_about(over, lip, axis, np.deg2rad(rng.uniform(120.0, 130.0)))
-    target = s.spot("cup", 0.0)
-    moves = (
-        HeldMove(0.6 * s.scale, lifted(start, rng.uniform(0.14, 0.18))),
-        HeldMove(1.4 * s.scale, over, 0.04),
-        HeldMove(1.0 * s.scale, tilted, 0.0, lip),
-        HeldMove(float(rng.uniform(1.0, 1.6)), tilted, 0.0, lip),
-        HeldMove(1.0 * s.scale, over, 0.0, lip),
-        HeldMove(1.4 * s.scale, lifted(target, 0.10), 0.04),
-        HeldMove(0.7 * s.scale, target),
-    )
-    s.hold("cup", moves, s.rests())
+    lift_m, hold_s = rng.uniform(0.14, 0.18), float(rng.uniform(1.0, 1.6))
+    s.hold("cup", _tip(s, start, lift_m, over, tilted, lip, hold_s, s.spot("cup", 0.0)), s.rests())
+
+
+def _script_s(script: PickPlaceScript) -> float:
+    d = script.durations
+    hand_s = d.reach_s + d.approach_s + d.close_s + d.release_s + d.retreat_s
+    return hand_s + sum(m.duration_s for m in script.held_moves)
+
+
+def _long(s: _Scripter, duration_s: float) -> None:
+    """Holds of the mug and the cup in turn, some with touch-downs, for ``duration_s``."""
+    total_s, names = 0.0, ("mug", "cup")
+    while total_s < duration_s - 12.0:
+        name = names[len(s.scripts) % 2]
+        start = pose = s.poses[name]
+        moves: list[HeldMove] = []
+        for _ in range(int(s.rng.integers(0, 3))):
+            target = s.spot(name, 0.08)
+            moves += [*s.carry(name, pose, target), HeldMove(float(s.rng.uniform(0.5, 1.5)),
+                                                              target, resting=True)]  # fmt: skip
+            s.poses[name] = pose = target
+        moves += s.carry(name, pose, s.spot(name))
+        s.hold(name, tuple(moves), s.rests(), start)
+        total_s += _script_s(s.scripts[-1])
 
 
 _BUILDERS: dict[str, tuple[tuple[str, ...], Callable[[_Scripter], None]]] = {
@@ -228,17 +250,29 @@ def pattern_demo(pattern: str, seed: int, fps: float | None = None) -> PatternDe
     pattern's rate (the same seed gives the same motion at any rate)."""
     if pattern not in PATTERNS:
         raise DemoBridgeError(f"unknown pattern {pattern!r}; valid patterns: {', '.join(PATTERNS)}")
-    rate = fps if fps is not None else _RATES.get(pattern, 30.0)
-    if rate <= 0:
-        raise DemoBridgeError(f"fps must be > 0, got {rate}")
     names, build = _BUILDERS.get(pattern, (("mug",), _pick_place))
     tag = "pick_place" if pattern in _RATES else pattern
+    rate = fps if fps is not None else _RATES.get(pattern, 30.0)
+    return _demo(pattern, tag, names, build, seed, rate)
+
+
+def long_demo(seed: int, fps: float = 30.0, duration_s: float = 300.0) -> PatternDemo:
+    """About ``duration_s`` of holds of a mug and a cup in turn, some with touch-downs."""
+    return _demo("long", "long", ("mug", "cup"), lambda s: _long(s, duration_s), seed, fps)
+
+
+def _demo(
+    pattern: str, tag: str, names: tuple[str, ...], build: Callable[[_Scripter], None],
+    seed: int, fps: float,
+) -> PatternDemo:  # fmt: skip
+    if fps <= 0:
+        raise DemoBridgeError(f"fps must be > 0, got {fps}")
     rng = np.random.default_rng((seed, sum(map(ord, tag))))
     s = _Scripter(rng, {n: _KINDS[n] for n in names})
     build(s)
     leaves = rng.random() < EXIT_PROBABILITY
     end, arc = (_exit_pose(rng), 0.15) if leaves else (None, None)
-    tracks = pick_sequence(s.scripts, rate, s.hand, end, arc)
+    tracks = pick_sequence(s.scripts, fps, s.hand, end, arc)
     n = len(tracks.t)
     scene = layout.scene(f"pattern_{pattern}", s.kinds, s.initial)
     camera = next(c for c in scene.cameras if c.name == "stereo").T_world_camera
@@ -251,9 +285,9 @@ def pattern_demo(pattern: str, seed: int, fps: float | None = None) -> PatternDe
         object_valid={name: np.ones(n, dtype=bool) for name in tracks.object_poses},
         T_world_camera=camera,
         source=f"synthetic:pattern:{pattern}:seed={seed}",
-        fps=rate,
+        fps=fps,
     )
     noisy = apply_noise(clean, NoiseModel(), np.random.default_rng((seed, NOISE_SEED_TAG, n)))
     moved = {h.object_name for h in tracks.holds}
     goals = {name: s.poses[name] for name in s.kinds if name in moved}
-    return PatternDemo(pattern, seed, rate, scene, noisy, clean, tracks.holds, goals)
+    return PatternDemo(pattern, seed, fps, scene, noisy, clean, tracks.holds, goals)

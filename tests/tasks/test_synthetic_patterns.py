@@ -9,6 +9,7 @@ from demobridge_env.demo_io import validate_demo
 from demobridge_env.errors import DemoBridgeError
 from demobridge_env.pose import Pose
 from tasks.synthetic.layout import CUP, MUG, REACH_X_M, REACH_Y_M
+from tasks.synthetic.noise import NoiseModel, apply_noise_with_events
 from tasks.synthetic.patterns import PATTERNS, VIEW_RADIUS_M, pattern_demo
 
 KINDS = {"mug": MUG, "cup": CUP}
@@ -198,3 +199,14 @@ def test_the_same_seed_is_the_same_motion_at_every_rate() -> None:
     assert abs(b.grasp_frame / 240.0 - a.grasp_frame / 15.0) <= 1 / 15.0
     assert abs(b.release_frame / 240.0 - a.release_frame / 15.0) <= 1 / 15.0
     assert pattern_demo("touchdowns", 2, fps=60.0).fps == 60.0
+
+
+def test_dropped_runs_last_as_long_at_240_fps_as_at_30() -> None:
+    demo = pattern_demo("fps240", 0).clean
+    model = NoiseModel(gap_rate_per_s=2.0, gap_frames=(3, 6))
+    noisy = apply_noise_with_events(demo, model, np.random.default_rng(0))[1]
+    gap = np.zeros(demo.num_frames, dtype=bool)
+    gap[noisy.gap_frames] = True
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], gap.astype(int), [0]])))
+    lengths = edges[1::2] - edges[::2]
+    assert len(lengths) >= 5 and lengths.min() >= 3 * 8  # 3 frames at 30 fps = 24 at 240
