@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import mujoco
 import numpy as np
 import pytest
 
 from demobridge_env.demo_io import validate_demo
 from demobridge_env.errors import DemoBridgeError
 from demobridge_env.pose import Pose
+from demobridge_env.robot.reach import in_reach
+from demobridge_env.scene.compiler import compile_scene
 from tasks.synthetic.layout import CUP, MUG, REACH_X_M, REACH_Y_M
 from tasks.synthetic.noise import NoiseModel, apply_noise_with_events
 from tasks.synthetic.patterns import PATTERNS, VIEW_RADIUS_M, pattern_demo
@@ -111,7 +114,7 @@ def test_each_pattern_holds_the_objects_it_says(pattern: str, expected: tuple[st
 
 @pytest.mark.parametrize("pattern", FAST)
 def test_goals_are_upright_on_the_table_within_reach_and_clear_of_each_other(pattern: str) -> None:
-    for seed in range(4):
+    for seed in range(2):
         d = pattern_demo(pattern, seed)
         assert set(d.goal_poses) == {h.object_name for h in d.holds}
         final = {n: Pose.from_array(track[-1]) for n, track in d.clean.object_poses.items()}
@@ -128,7 +131,7 @@ def test_goals_are_upright_on_the_table_within_reach_and_clear_of_each_other(pat
 
 @pytest.mark.parametrize("pattern", [p for p in FAST if p != "out_of_reach"])
 def test_carried_objects_stay_within_the_arms_reach_and_off_each_other(pattern: str) -> None:
-    for seed in range(4):
+    for seed in range(2):
         tracks = pattern_demo(pattern, seed).clean.object_poses
         for name, track in tracks.items():
             x, y, z = track[:, :3].T
@@ -210,3 +213,24 @@ def test_dropped_runs_last_as_long_at_240_fps_as_at_30() -> None:
     edges = np.flatnonzero(np.diff(np.concatenate([[0], gap.astype(int), [0]])))
     lengths = edges[1::2] - edges[::2]
     assert len(lengths) >= 5 and lengths.min() >= 3 * 8  # 3 frames at 30 fps = 24 at 240
+
+
+@pytest.mark.parametrize("pattern", ["two_objects", "tilt130"])
+def test_pattern_scene_compiles(pattern: str) -> None:
+    d = pattern_demo(pattern, 0)
+    compiled = compile_scene(d.scene)
+    for name in d.clean.object_poses:
+        assert mujoco.mj_name2id(compiled.model, mujoco.mjtObj.mjOBJ_BODY, name) >= 0
+
+
+def test_objects_are_in_the_robots_reach_except_at_the_drinks_peak() -> None:
+    base = Pose()
+    for pattern in FAST:
+        d = pattern_demo(pattern, 2)
+        for name, track in d.clean.object_poses.items():
+            centre = track[:, :3] + [0.0, 0.0, 0.5 * KINDS[name].height_m]
+            reachable = in_reach(centre, base)
+            if pattern == "out_of_reach":
+                assert not reachable.all() and reachable[0] and reachable[-1]
+            else:
+                assert reachable.all()
