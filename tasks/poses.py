@@ -10,15 +10,16 @@ from __future__ import annotations
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.ndimage import uniform_filter1d
+from scipy.ndimage import binary_closing, uniform_filter1d
 
 from demobridge_env.pose import Pose
 from tasks.common import yaw_pose
 
 DWELL_MPS = 0.03  # a held object slower than this ...
-DWELL_RADPS = 0.3  # ... and turning slower than this ...
+DWELL_RADPS = 0.5  # ... and turning slower than this ...
 DWELL_SMOOTH_S = 0.3  # (speeds read off a moving average this long) ...
 DWELL_MIN_S = 0.4  # ... for this long, away from both ends of the hold, is a dwell (a pour)
+DWELL_GAP_S = 0.1  # slow runs this close together count as one pause
 UPRIGHT_SNAP_RAD = np.deg2rad(20.0)  # resting poses tilted less than this are made upright
 MAX_MEDOID_ROWS = 64  # the medoid is taken over at most this many evenly spaced rows
 
@@ -85,6 +86,9 @@ def find_dwell(path: NDArray[np.float64], fps: float) -> tuple[int, int] | None:
     speed = np.linalg.norm(np.gradient(position, axis=0), axis=1) * fps
     turn = np.linalg.norm(np.gradient(z_axis, axis=0), axis=1) * fps
     slow = (speed < DWELL_MPS) & (turn < DWELL_RADPS)
+    gap = round(DWELL_GAP_S * fps)  # a tracker's brief orientation noise does not end a pause
+    if gap >= 1:
+        slow = binary_closing(np.pad(slow, gap), structure=np.ones(2 * gap + 1))[gap:-gap]
     edge = int(0.1 * n)
     slow[:edge] = False
     slow[n - edge :] = False
