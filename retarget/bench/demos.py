@@ -1,7 +1,8 @@
 """``demobridge bench demos``: open-world retargeting on the synthetic real-track patterns.
 
 Each pattern of ``tasks.synthetic.patterns`` (continuous holds with touch-downs, two-object
-sequences, regrasps, out-of-reach lifts, 120 fps, ...) is scripted for ``demos`` seeds
+sequences, regrasps, out-of-reach lifts, 120 fps, ...; and ``long30``, 30 s of several holds)
+is scripted for ``demos`` seeds
 (``seed * 1000 + i``) in a scene of its own. Each demo is retargeted into that scene with the
 demo's own goal (``tasks.demo_goal.DemoGoal``) as the task, exactly as ``demobridge retarget
 --scene`` does, and scored on:
@@ -29,9 +30,12 @@ from retarget.events.scoring import score_holds
 from tasks.demo_goal import DemoGoal
 from tasks.registry import RETARGET_ENV_KWARGS, SCENE_ENV_ID
 from tasks.synthetic.motion import TrueHold
-from tasks.synthetic.patterns import PATTERNS, pattern_demo
+from tasks.synthetic.patterns import PATTERNS as SYNTHETIC_PATTERNS
+from tasks.synthetic.patterns import PatternDemo, long_demo, pattern_demo
 
 JSON_FORMAT_VERSION = 1
+LONG_PATTERN = "long30"  # a 30 s demo of several holds of two objects, some with touch-downs
+PATTERNS = (*SYNTHETIC_PATTERNS, LONG_PATTERN)
 
 
 @dataclass(frozen=True)
@@ -50,8 +54,14 @@ class PatternResult:
     max_deviation_m: float | None
 
 
+def _case(pattern: str, demo_seed: int) -> PatternDemo:
+    if pattern == LONG_PATTERN:
+        return long_demo(demo_seed, duration_s=30.0)
+    return pattern_demo(pattern, demo_seed)
+
+
 def run_one(pattern: str, demo_seed: int) -> PatternResult:
-    case = pattern_demo(pattern, demo_seed)
+    case = _case(pattern, demo_seed)
     env = DemoBridgeEnv(DemoGoal.from_demo(case.scene, case.demo), **RETARGET_ENV_KWARGS)
     t0 = time.perf_counter()
     try:
