@@ -50,3 +50,7 @@ class UnknownEnvError(DemoBridgeError, KeyError):
 
 class InvalidStateError(DemoBridgeError, ValueError):
     """A physics state vector that does not match the env's model."""
+
+
+class ResourceLimitError(DemoBridgeError):
+    """An input exceeds a documented resource limit (``demobridge_env.limits``)."""
