@@ -8,7 +8,7 @@ STAMP := $(VENV)/.installed
 export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= egl
 
-.PHONY: setup demo test test-fast test-slow lint bench clean
+.PHONY: setup demo test test-fast test-slow lint bench fuzz clean
 
 $(STAMP): pyproject.toml constraints.txt scripts/install_system_deps.sh
 	scripts/install_system_deps.sh
@@ -34,6 +34,10 @@ test-slow: $(STAMP)
 	$(PY) -m pytest -q -m slow
 
 test: lint test-fast test-slow
+
+# A long seeded fuzz run of the scene, demo, config and CLI readers (10,000 inputs per target).
+fuzz: $(STAMP)
+	DEMOBRIDGE_FUZZ_EXAMPLES=$${DEMOBRIDGE_FUZZ_EXAMPLES:-10000} $(PY) -m pytest -q -s tests/fuzz
 
 bench: $(STAMP)
 	$(VENV)/bin/demobridge bench env

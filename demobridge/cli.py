@@ -10,6 +10,7 @@ from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
+from demobridge import args as A
 from demobridge_env.errors import DemoBridgeError
 
 
@@ -73,14 +74,15 @@ def _cmd_retarget(args: argparse.Namespace) -> int:
 
         result, files = run_retarget_scene(
             Path(args.scene), Path(args.demo), Path(args.out), seed=args.seed,
-            place_robot=args.place_robot, video=not args.no_video,
+            place_robot=args.place_robot, video=not args.no_video, timeout_s=args.timeout,
         )  # fmt: skip
     else:
         from demobridge.retarget_run import run_retarget
 
         result, files = run_retarget(
-            args.task, Path(args.demo), Path(args.out), seed=args.seed, video=not args.no_video
-        )
+            args.task, Path(args.demo), Path(args.out), seed=args.seed,
+            video=not args.no_video, timeout_s=args.timeout,
+        )  # fmt: skip
     if args.json:
         print(json.dumps(result.report.json_summary(), allow_nan=False))
     else:
@@ -178,7 +180,7 @@ def _cmd_generate(args: argparse.Namespace) -> int:
         args.seed,
         Path(args.root),
         args.repo_id or f"demobridge/{name}",
-        [c.strip() for c in args.cameras.split(",") if c.strip()],
+        args.cameras,
         demo_dir=Path(args.demo_dir) if args.demo_dir else None,
         runs_dir=Path(args.runs) if args.runs else None,
         resume=args.resume,
@@ -218,15 +220,21 @@ def _cmd_envs(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="demobridge", description=__doc__)
+    parser = A.Parser(prog="demobridge", description=__doc__)
+    parser.add_argument(
+        "--limit", action="append", type=A.limit, default=[], metavar="NAME=VALUE",
+        help="raise or lower a resource limit (demobridge_env.limits), e.g. max_frames=500000",
+    )  # fmt: skip
     sub = parser.add_subparsers(dest="command", required=True)
 
     demo = sub.add_parser(
         "demo",
         help="retarget the bundled mug-on-plate demo: report, run folder, video, LeRobot set",
     )
-    demo.add_argument("--out", default="runs/demo", help="output folder (default runs/demo)")
-    demo.add_argument("--seed", type=int, default=0)
+    demo.add_argument(
+        "--out", type=A.out_dir, default="runs/demo", help="output folder (default runs/demo)"
+    )
+    demo.add_argument("--seed", type=A.seed, default=0)
     demo.add_argument("--no-export", action="store_true", help="skip the LeRobot dataset")
     demo.set_defaults(func=_cmd_demo)
 
@@ -237,9 +245,11 @@ def build_parser() -> argparse.ArgumentParser:
     ret.add_argument(
         "--scene", default=None, help="or any scene spec YAML: the demo's own goal is the task"
     )
-    ret.add_argument("--demo", required=True, help="a demo file (.npz, format_version 1)")
-    ret.add_argument("--out", required=True, help="run folder to write")
-    ret.add_argument("--seed", type=int, default=0)
+    ret.add_argument(
+        "--demo", type=A.in_file, required=True, help="a demo file (.npz, format_version 1)"
+    )
+    ret.add_argument("--out", type=A.out_dir, required=True, help="run folder to write")
+    ret.add_argument("--seed", type=A.seed, default=0)
     ret.add_argument(
         "--place-robot",
         choices=("scene", "auto"),
@@ -249,6 +259,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ret.add_argument("--json", action="store_true", help="print the result as JSON on stdout")
     ret.add_argument("--no-video", action="store_true", help="skip rollout.mp4")
+    ret.add_argument(
+        "--timeout", type=A.seconds, default=None,
+        help="give up after this many seconds of wall time (default: retarget_timeout_s)",
+    )  # fmt: skip
     ret.set_defaults(func=_cmd_retarget)
 
     gen = sub.add_parser(
@@ -256,14 +270,20 @@ def build_parser() -> argparse.ArgumentParser:
     )
     gen.add_argument("--task", default=None, help="mug_on_plate, cup_stack or pour_milk")
     gen.add_argument("--scene", default=None, help="or a scene spec: each demo's own goal")
-    gen.add_argument("--demos", type=int, default=10)
-    gen.add_argument("--seed", type=int, default=0, help="synthetic demo seeds: seed*1000+i")
-    gen.add_argument("--root", required=True, help="the LeRobot dataset folder")
+    gen.add_argument("--demos", type=A.count, default=10)
+    gen.add_argument("--seed", type=A.seed, default=0, help="synthetic demo seeds: seed*1000+i")
+    gen.add_argument("--root", type=A.out_dir, required=True, help="the LeRobot dataset folder")
     gen.add_argument("--repo-id", default=None, help="dataset name (default demobridge/TASK)")
-    gen.add_argument("--demo-dir", default=None, help="retarget the demo files here instead")
-    gen.add_argument("--runs", default=None, help="also write each run folder under this one")
-    gen.add_argument("--cameras", default="front", help="comma-separated cameras to render")
-    gen.add_argument("--image-size", type=int, default=224)
+    gen.add_argument(
+        "--demo-dir", type=A.in_dir, default=None, help="retarget the demo files here instead"
+    )
+    gen.add_argument(
+        "--runs", type=A.out_dir, default=None, help="also write each run folder under this one"
+    )
+    gen.add_argument(
+        "--cameras", type=A.cameras, default=["front"], help="comma-separated cameras to render"
+    )
+    gen.add_argument("--image-size", type=A.image_size, default=224)
     gen.add_argument("--resume", action="store_true", help="append to an existing dataset")
     gen.set_defaults(func=_cmd_generate)
 
@@ -272,8 +292,8 @@ def build_parser() -> argparse.ArgumentParser:
         help="write a synthetic real-track pattern demo and its scene (scene.yaml, demo.npz)",
     )
     synth.add_argument("--pattern", required=True, help="e.g. two_objects, touchdowns, regrasp")
-    synth.add_argument("--seed", type=int, default=0)
-    synth.add_argument("--out", required=True, help="folder to write")
+    synth.add_argument("--seed", type=A.seed, default=0)
+    synth.add_argument("--out", type=A.out_dir, required=True, help="folder to write")
     synth.add_argument("--clean", action="store_true", help="without the tracking noise")
     synth.set_defaults(func=_cmd_synth)
 
@@ -283,10 +303,12 @@ def build_parser() -> argparse.ArgumentParser:
     bench = sub.add_parser("bench", help="benchmarks")
     bench_sub = bench.add_subparsers(dest="bench", required=True)
     benv = bench_sub.add_parser("env", help="env.step overhead vs raw mj_step, render frames/s")
-    benv.add_argument("--env-id", default="demobridge/MugOnPlate-v0")
-    benv.add_argument("--steps", type=int, default=400, help="env steps per repeat")
-    benv.add_argument("--frames", type=int, default=300, help="rendered frames per repeat")
-    benv.add_argument("--repeats", type=int, default=5)
+    benv.add_argument("--env-id", type=A.env_id, default="demobridge/MugOnPlate-v0")
+    benv.add_argument("--steps", type=A.count, default=400, help="env steps per repeat")
+    benv.add_argument(
+        "--frames", type=A.nonnegative_count, default=300, help="rendered frames per repeat"
+    )
+    benv.add_argument("--repeats", type=A.count, default=5)
     benv.add_argument("--json", action="store_true", help="print the figures as JSON")
     benv.set_defaults(func=_cmd_bench_env)
     bplan = bench_sub.add_parser(
@@ -300,36 +322,44 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="trajopt trajopt-seg single multi (default: all), or module:Class for your own",
     )
-    bplan.add_argument("--scenes", type=int, default=50)
-    bplan.add_argument("--seed", type=int, default=0)
-    bplan.add_argument("--out", default=None, help="folder for results.json and the plot")
+    bplan.add_argument("--scenes", type=A.count, default=50)
+    bplan.add_argument("--seed", type=A.seed, default=0)
+    bplan.add_argument(
+        "--out", type=A.out_dir, default=None, help="folder for results.json and the plot"
+    )
     bplan.add_argument("--json", action="store_true", help="print the aggregate as JSON")
     bplan.set_defaults(func=_cmd_bench_planner)
     btasks = bench_sub.add_parser(
         "tasks", help="the task benchmark (the paper's Table 2) on noisy synthetic demos"
     )
     btasks.add_argument("--task", default="all", help="all, or comma-separated task names")
-    btasks.add_argument("--demos", type=int, default=10, help="demos per task")
-    btasks.add_argument("--seed", type=int, default=0)
+    btasks.add_argument("--demos", type=A.count, default=10, help="demos per task")
+    btasks.add_argument("--seed", type=A.seed, default=0)
     btasks.add_argument("--methods", default="ours,yoto,robowheel", help="comma-separated")
-    btasks.add_argument("--out", default=None, help="folder for results.json and the plot")
+    btasks.add_argument(
+        "--out", type=A.out_dir, default=None, help="folder for results.json and the plot"
+    )
     btasks.add_argument("--json", action="store_true", help="print the aggregate as JSON")
     btasks.set_defaults(func=_cmd_bench_tasks)
     bdemos = bench_sub.add_parser(
         "demos", help="open-world retargeting on synthetic real-track patterns (demo goals)"
     )
     bdemos.add_argument("--patterns", default="all", help="all, or comma-separated patterns")
-    bdemos.add_argument("--demos", type=int, default=10, help="demos per pattern")
-    bdemos.add_argument("--seed", type=int, default=0, help="demo seeds: seed*1000+i")
-    bdemos.add_argument("--out", default=None, help="folder for results.json (every demo)")
+    bdemos.add_argument("--demos", type=A.count, default=10, help="demos per pattern")
+    bdemos.add_argument("--seed", type=A.seed, default=0, help="demo seeds: seed*1000+i")
+    bdemos.add_argument(
+        "--out", type=A.out_dir, default=None, help="folder for results.json (every demo)"
+    )
     bdemos.add_argument("--json", action="store_true", help="print the aggregate as JSON")
     bdemos.set_defaults(func=_cmd_bench_demos)
     bspeed = bench_sub.add_parser(
         "planner-speed", help="planner wall time per stage on generated cluttered scenes"
     )
-    bspeed.add_argument("--scenes", type=int, default=20)
-    bspeed.add_argument("--seed", type=int, default=0)
-    bspeed.add_argument("--obstacles", type=int, default=120, help="clutter spheres per scene")
+    bspeed.add_argument("--scenes", type=A.count, default=20)
+    bspeed.add_argument("--seed", type=A.seed, default=0)
+    bspeed.add_argument(
+        "--obstacles", type=A.nonnegative_count, default=120, help="clutter spheres per scene"
+    )
     bspeed.add_argument("--json", action="store_true", help="print the figures as JSON")
     bspeed.set_defaults(func=_cmd_bench_planner_speed)
     from demobridge.export_cli import register as register_export
@@ -339,12 +369,20 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    """Run one command; bad input exits 2 and Ctrl-C 130, each with a one-line message."""
     try:
+        args = build_parser().parse_args(argv)
+        if args.limit:
+            from demobridge_env.limits import set_limits
+
+            set_limits(**dict(args.limit))
         return int(args.func(args))
     except DemoBridgeError as exc:
         print(f"demobridge: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print("demobridge: interrupted (files already written are complete)", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

@@ -7,7 +7,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from demobridge_env.errors import DemoBridgeError
+from demobridge import args as A
 
 DEFAULT_CAMERAS = "front"
 
@@ -24,7 +24,9 @@ def register(subparsers: Any) -> None:
     )
     lerobot.add_argument("run_dirs", nargs="+", metavar="RUN_DIR", help="folders with rollout.npz")
     lerobot.add_argument("--repo-id", required=True, help="dataset name, e.g. local/mug_on_plate")
-    lerobot.add_argument("--root", required=True, help="the dataset folder to create or append to")
+    lerobot.add_argument(
+        "--root", type=A.out_dir, required=True, help="the dataset folder to create or append to"
+    )
     _add_writer_options(lerobot)
     lerobot.add_argument(
         "--resume",
@@ -38,9 +40,11 @@ def register(subparsers: Any) -> None:
         bexport = bench.add_parser(
             "export", help="LeRobot export throughput (frames/s) and size per minute of rollout"
         )
-        bexport.add_argument("--episodes", type=int, default=3, help="scripted episodes to export")
-        bexport.add_argument("--env-id", default="demobridge/MugOnPlate-v0")
-        bexport.add_argument("--seed", type=int, default=0)
+        bexport.add_argument(
+            "--episodes", type=A.count, default=3, help="scripted episodes to export"
+        )
+        bexport.add_argument("--env-id", type=A.env_id, default="demobridge/MugOnPlate-v0")
+        bexport.add_argument("--seed", type=A.seed, default=0)
         _add_writer_options(bexport, cameras="front,stereo_left")
         bexport.add_argument(
             "--no-streaming", action="store_true", help="encode after each episode"
@@ -62,11 +66,15 @@ def _bench_subparsers(subparsers: Any) -> Any:
 def _add_writer_options(parser: argparse.ArgumentParser, cameras: str = DEFAULT_CAMERAS) -> None:
     parser.add_argument(
         "--cameras",
-        default=cameras,
+        type=A.cameras,
+        default=A.cameras(cameras),
         help=f"comma-separated scene cameras to render (default {cameras}; '' for none)",
     )
     parser.add_argument(
-        "--image-size", type=int, default=224, help="square image side in pixels (default 224)"
+        "--image-size",
+        type=A.image_size,
+        default=224,
+        help="square image side in pixels (default 224)",
     )
     parser.add_argument(
         "--no-environment-state",
@@ -75,14 +83,8 @@ def _add_writer_options(parser: argparse.ArgumentParser, cameras: str = DEFAULT_
     )
 
 
-def _cameras(value: str) -> list[str]:
-    return [c.strip() for c in value.split(",") if c.strip()]
-
-
 def _image_size(value: int) -> tuple[int, int]:
-    if value < 16:
-        raise DemoBridgeError(f"--image-size must be >= 16 pixels, got {value}")
-    return (value, value)
+    return (value, value)  # checked by A.image_size
 
 
 def _load_runs(run_dirs: list[str]) -> list[Any]:
@@ -109,7 +111,7 @@ def _cmd_export_lerobot(args: argparse.Namespace) -> int:
         rollouts,
         args.repo_id,
         Path(args.root),
-        _cameras(args.cameras),
+        args.cameras,
         resume=args.resume,
         image_size=_image_size(args.image_size),
         environment_state=not args.no_environment_state,
@@ -126,7 +128,7 @@ def _cmd_bench_export(args: argparse.Namespace) -> int:
         args.env_id,
         episodes=args.episodes,
         seed=args.seed,
-        cameras=_cameras(args.cameras),
+        cameras=args.cameras,
         image_size=_image_size(args.image_size),
         environment_state=not args.no_environment_state,
         streaming_encoding=not args.no_streaming,

@@ -8,7 +8,9 @@ already in the dataset are skipped). Demonstrations that fail are reported and n
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 
 from tqdm import tqdm
@@ -41,21 +43,33 @@ class GenerateReport:
         return "\n".join(lines)
 
 
-def _demos(task: str, count: int, seed: int, demo_dir: Path | None) -> list[tuple[str, Demo]]:
+def _demos(
+    task: str, count: int, seed: int, demo_dir: Path | None
+) -> list[tuple[str, Callable[[], Demo]]]:
+    """(name, loader) per demonstration; each is loaded when its turn comes, so one bad file
+    is reported as that demo's failure and the batch goes on."""
     if demo_dir is None:
         if task == SCENE_ENV_ID:
             raise DemoBridgeError("generate --scene needs --demo-dir with the scene's demo files")
         return [
             (
                 f"synthetic:{task}:seed={seed * 1000 + i}",
-                noisy_synthetic_demo(task, seed * 1000 + i)[0],
+                partial(lambda s: noisy_synthetic_demo(task, s)[0], seed * 1000 + i),
             )
             for i in range(count)
         ]
     files = sorted(demo_dir.glob("*.npz"))[:count]
     if not files:
         raise DemoBridgeError(f"no demo files (*.npz) in {demo_dir}")
-    return [(str(f.resolve()), load_demo(f)) for f in files]
+    return [(str(f.resolve()), partial(load_demo, f)) for f in files]
+
+
+def _check_cameras(cameras: list[str], available: tuple[str, ...]) -> None:
+    unknown = [c for c in cameras if c not in available]
+    if unknown:
+        raise DemoBridgeError(
+            f"unknown camera(s) {unknown}; cameras in the scene: {', '.join(available)}"
+        )
 
 
 def generate(
@@ -73,16 +87,19 @@ def generate(
     scene: Path | None = None,
 ) -> GenerateReport:
     from export import export_rollouts
+    from export.lerobot_writer import check_dataset_root
 
     if scene is None:
         check_task(task)
     if demos < 1:
         raise DemoBridgeError(f"--demos must be >= 1, got {demos}")
+    check_dataset_root(root, repo_id, resume)  # before any work: a wrong --root is cheap
     report = GenerateReport(task if scene is None else str(scene), root, repo_id)
     runner = _Runner(task, scene)
     append = resume
     try:
-        for i, (name, demo) in enumerate(
+        _check_cameras(cameras, runner.camera_names())
+        for i, (name, load) in enumerate(
             tqdm(
                 _demos(SCENE_ENV_ID if scene else task, demos, seed, demo_dir),
                 desc="generate",
@@ -90,7 +107,7 @@ def generate(
             )
         ):
             try:
-                result = runner.run(name, demo, seed * 1000 + i)
+                result = runner.run(name, load(), seed * 1000 + i)
             except DemoBridgeError as exc:  # bad input: say which demo, go on with the rest
                 report.failed.append((name, str(exc)))
                 continue
@@ -131,6 +148,15 @@ class _Runner:
         env = make(SCENE_ENV_ID, **kwargs).unwrapped
         try:
             return Coordinator(env, SCENE_ENV_ID, env_kwargs=kwargs, seed=seed).run(demo)  # type: ignore[arg-type]
+        finally:
+            env.close()
+
+    def camera_names(self) -> tuple[str, ...]:
+        if self.coordinator is not None:
+            return tuple(self.coordinator.env.compiled.camera_names)
+        env = make(SCENE_ENV_ID, scene=str(self.scene)).unwrapped
+        try:
+            return tuple(env.compiled.camera_names)  # type: ignore[attr-defined]
         finally:
             env.close()
 

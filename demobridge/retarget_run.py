@@ -48,9 +48,11 @@ def check_task(task: str) -> str:
     return task_env_id(task)
 
 
-def retarget_demo(task: str, demo: Demo, seed: int = 0, progress: bool = True) -> RetargetResult:
+def retarget_demo(
+    task: str, demo: Demo, seed: int = 0, progress: bool = True, timeout_s: float | None = None
+) -> RetargetResult:
     env_id = check_task(task)
-    return retarget_in(env_id, RETARGET_ENV_KWARGS, demo, seed, progress, label=task)
+    return retarget_in(env_id, RETARGET_ENV_KWARGS, demo, seed, progress, task, timeout_s)
 
 
 def retarget_in(
@@ -60,10 +62,11 @@ def retarget_in(
     seed: int = 0,
     progress: bool = True,
     label: str = "",
+    timeout_s: float | None = None,
 ) -> RetargetResult:
     """Retarget ``demo`` in a fresh ``env_id`` env built with ``env_kwargs``."""
     env = cast(DemoBridgeEnv, make(env_id, **env_kwargs).unwrapped)
-    coordinator = Coordinator(env, env_id, env_kwargs=env_kwargs, seed=seed)
+    coordinator = Coordinator(env, env_id, env_kwargs=env_kwargs, seed=seed, timeout_s=timeout_s)
     bar = tqdm(desc=f"retargeting {label or env_id}", unit=" attempt", disable=not progress)
 
     def step(what: str) -> None:
@@ -142,9 +145,14 @@ def write_run(result: RetargetResult, run_dir: Path, video: bool = True) -> RunF
 
 
 def run_retarget(
-    task: str, demo_path: Path, run_dir: Path, seed: int = 0, video: bool = True
+    task: str,
+    demo_path: Path,
+    run_dir: Path,
+    seed: int = 0,
+    video: bool = True,
+    timeout_s: float | None = None,
 ) -> tuple[RetargetResult, RunFiles]:
     check_task(task)  # before reading the demo: a typo in --task is the cheaper error
     demo = load_demo(demo_path)
-    result = retarget_demo(task, demo, seed)
+    result = retarget_demo(task, demo, seed, timeout_s=timeout_s)
     return result, write_run(result, run_dir, video=video)

@@ -78,6 +78,7 @@ def run_retarget_scene(
     seed: int = 0,
     place_robot: str = "scene",
     video: bool = True,
+    timeout_s: float | None = None,
 ) -> tuple[RetargetResult, RunFiles]:
     demo = load_demo(demo_path)
     spec, _, placement = prepare_scene(scene_path, demo, place_robot)
@@ -91,6 +92,6 @@ def run_retarget_scene(
         "demo": str(demo_copy.resolve()),
         **RETARGET_ENV_KWARGS,
     }
-    result = retarget_in(SCENE_ENV_ID, env_kwargs, demo, seed, label=spec.name)
+    result = retarget_in(SCENE_ENV_ID, env_kwargs, demo, seed, label=spec.name, timeout_s=timeout_s)
     result.report.robot_base = placement
     return result, write_run(result, run_dir, video=video)

@@ -362,6 +362,12 @@ def _check_rollouts(
     return spec, fps
 
 
+def check_dataset_root(root: Path, repo_id: str, resume: bool) -> None:
+    """Raise the export's own error now if ``root`` cannot take this export (a dataset there
+    without ``resume``, or a folder that is not a dataset)."""
+    _check_root(root, repo_id, resume)
+
+
 def _check_root(root: Path, repo_id: str, resume: bool) -> bool:
     """Whether ``root`` holds a dataset to append to; raises if it may not be written."""
     if not repo_id or repo_id != repo_id.strip():

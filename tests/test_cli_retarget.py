@@ -34,7 +34,9 @@ def test_retarget_writes_a_run_folder_with_a_validated_rollout(tmp_path, capsys)
 
 
 def test_retarget_rejects_an_unknown_task(tmp_path, capsys):
-    code = main(["retarget", "--task", "juggling", "--demo", "x.npz", "--out", str(tmp_path)])
+    demo = tmp_path / "demo.npz"
+    demo.write_bytes(b"")  # the task is checked before the demo is read
+    code = main(["retarget", "--task", "juggling", "--demo", str(demo), "--out", str(tmp_path)])
     err = capsys.readouterr().err
     assert code == 2
     assert "juggling" in err and "mug_on_plate" in err

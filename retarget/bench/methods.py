@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import importlib
 from dataclasses import dataclass, replace
-from typing import Protocol
+from typing import Protocol, cast
 
 import numpy as np
 
@@ -125,13 +125,24 @@ def make_method(spec: str) -> Method:
         module_name, _, attr = spec.partition(":")
         try:
             cls = getattr(importlib.import_module(module_name), attr)
-        except (ImportError, AttributeError) as exc:
+        except (ImportError, AttributeError, ValueError) as exc:
             raise DemoBridgeError(f"cannot load method {spec!r}: {exc}") from exc
-        method = cls()
-        for member in ("name", "settings", "plan"):
-            if not hasattr(method, member):
-                raise DemoBridgeError(f"method {spec!r} has no {member!r}")
-        return method
+        if not isinstance(cls, type):
+            raise DemoBridgeError(
+                f"method {spec!r} is a {type(cls).__name__}, not a class with name, settings "
+                "and plan (see retarget.bench.methods.Method)"
+            )
+        try:
+            method = cls()
+        except Exception as exc:  # a user's class: any failure to build it is its own
+            raise DemoBridgeError(f"cannot build method {spec!r}: {exc}") from exc
+        missing = [m for m in ("name", "settings", "plan") if not hasattr(method, m)]
+        if missing or not callable(getattr(method, "plan", None)):
+            raise DemoBridgeError(
+                f"method {spec!r} has no {', '.join(missing) or 'callable plan'} "
+                "(see retarget.bench.methods.Method)"
+            )
+        return cast(Method, method)
     raise DemoBridgeError(
         f"unknown method {spec!r}; built in: {', '.join(METHODS)}, or give module:Class"
     )

@@ -34,6 +34,7 @@ from demobridge_env.demo import Demo
 from demobridge_env.demo_io import check_objects, validate_demo
 from demobridge_env.env import DemoBridgeEnv
 from demobridge_env.errors import DemoBridgeError
+from demobridge_env.limits import limits
 from demobridge_env.robot import panda_constants as pc
 from retarget.config import PlannerConfig
 from retarget.coordinator.config import CoordinatorConfig
@@ -75,6 +76,7 @@ class Coordinator(PhaseSteps):
         config: CoordinatorConfig | None = None,
         planner_config: PlannerConfig | None = None,
         seed: int = 0,
+        timeout_s: float | None = None,
     ) -> None:
         self.env = env
         self.env_id = env_id
@@ -82,6 +84,7 @@ class Coordinator(PhaseSteps):
         self.config = config or CoordinatorConfig.load()
         self.planner_config = planner_config or PlannerConfig.load()
         self.seed = seed
+        self.timeout_s = timeout_s  # wall time of one run; None: limits().retarget_timeout_s
         self.compiled = env.compiled
         self.graspable = tuple(o.name for o in self.compiled.spec.objects if o.graspable)
         self._specs = {o.name: o for o in self.compiled.spec.objects}
@@ -96,6 +99,7 @@ class Coordinator(PhaseSteps):
         """Retarget ``demo``; raises ``InvalidDemoError`` / ``DemoBridgeError`` on bad input,
         and otherwise returns a result whose report says how far it got and why."""
         start = time.perf_counter()
+        self._deadline = start + (self.timeout_s or limits().retarget_timeout_s)
         validate_demo(demo)
         check_objects(demo, [o.name for o in self.compiled.spec.objects])
         t0 = time.perf_counter()
@@ -221,6 +225,11 @@ class Coordinator(PhaseSteps):
         if len(report.attempts) >= self.config.retries.max_attempts:
             raise _AttemptBudgetExhausted(
                 f"gave up after {len(report.attempts)} attempts (retries.max_attempts)"
+            )
+        if time.perf_counter() > self._deadline:
+            raise _AttemptBudgetExhausted(
+                f"gave up after {len(report.attempts)} attempts: out of time "
+                f"({self.timeout_s or limits().retarget_timeout_s:g} s, --timeout)"
             )
         attempt = Attempt(phase, len(report.attempts) + 1, label, "plan_failed")
         report.attempts.append(attempt)
