@@ -211,6 +211,22 @@ def _cmd_synth(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_view(args: argparse.Namespace) -> int:
+    from demobridge.view import write_recording
+
+    out = write_recording(
+        Path(args.run_dir), Path(args.out) if args.out else None, images_every=args.images_every
+    )
+    print(f"wrote {out}; open it with: rerun {out}")
+    if args.spawn:  # the viewer binary ships with rerun-sdk
+        import shutil
+        import subprocess
+
+        viewer = shutil.which("rerun") or str(Path(sys.executable).with_name("rerun"))
+        subprocess.Popen([viewer, str(out)])
+    return 0
+
+
 def _cmd_envs(args: argparse.Namespace) -> int:
     from demobridge_env import ENV_IDS
 
@@ -296,6 +312,17 @@ def build_parser() -> argparse.ArgumentParser:
     synth.add_argument("--out", type=A.out_dir, required=True, help="folder to write")
     synth.add_argument("--clean", action="store_true", help="without the tracking noise")
     synth.set_defaults(func=_cmd_synth)
+
+    view = sub.add_parser(
+        "view", help="a run folder as a Rerun recording (run.rrd) to scrub in 3-D"
+    )
+    view.add_argument("run_dir", type=A.in_dir, metavar="RUN_DIR")
+    view.add_argument("--out", default=None, help="recording file (default RUN_DIR/run.rrd)")
+    view.add_argument(
+        "--images-every", type=A.nonnegative_count, default=5, help="camera images every N steps"
+    )
+    view.add_argument("--spawn", action="store_true", help="also start the Rerun viewer")
+    view.set_defaults(func=_cmd_view)
 
     envs = sub.add_parser("envs", help="list the registered env ids")
     envs.set_defaults(func=_cmd_envs)

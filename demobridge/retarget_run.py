@@ -7,12 +7,15 @@ The run folder holds::
                       and each committed plan's knots
     report.json       every attempt with its outcome and reason, timings, detected events
     rollout.mp4       the rollout rendered from the front camera
+    demo.npz          a copy of the demonstration
+    (trajectory.npz also holds every attempt's planned joint paths, attempt/<n>/<k>/q)
 """
 
 from __future__ import annotations
 
 import json
 import os
+import shutil
 import tempfile
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -33,6 +36,7 @@ from retarget.rollout import Rollout, save_rollout
 from tasks.registry import RETARGET_ENV_KWARGS, task_env_id
 
 VIDEO_CAMERA = "front"
+DEMO_COPY = "demo.npz"
 
 
 @dataclass(frozen=True)
@@ -134,6 +138,9 @@ def write_run(result: RetargetResult, run_dir: Path, video: bool = True) -> RunF
         key = name.replace(" ", "_")
         arrays[f"plan/{key}/q"] = plan.q
         arrays[f"plan/{key}/dt"] = np.array(plan.dt)
+    for number, qs in result.attempt_plans.items():  # every attempt's plans, for viewers
+        for k, q in enumerate(qs):
+            arrays[f"attempt/{number}/{k}/q"] = q
     _atomic_write(trajectory, lambda tmp: np.savez(tmp, **arrays))  # type: ignore[arg-type]
     report = run_dir / "report.json"
     text = json.dumps(result.report.to_dict(), indent=2)
@@ -155,4 +162,8 @@ def run_retarget(
     check_task(task)  # before reading the demo: a typo in --task is the cheaper error
     demo = load_demo(demo_path)
     result = retarget_demo(task, demo, seed, timeout_s=timeout_s)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    copy = run_dir / DEMO_COPY
+    if demo_path.resolve() != copy.resolve():  # the run folder keeps what it was made from
+        _atomic_write(copy, lambda tmp: shutil.copyfile(demo_path, tmp))
     return result, write_run(result, run_dir, video=video)

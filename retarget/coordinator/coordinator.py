@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Iterator
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
@@ -58,6 +58,7 @@ class RetargetResult:
     rollout: Rollout
     report: RetargetReport
     plans: dict[str, Plan]  # the committed plans, by phase
+    attempt_plans: dict[int, list[np.ndarray]] = field(default_factory=dict)  # number -> q's
 
 
 class _AttemptBudgetExhausted(DemoBridgeError):
@@ -144,6 +145,7 @@ class Coordinator(PhaseSteps):
         self._progress = progress
         self._plan_time = 0.0
         self._failed_legs: set[tuple[object, ...]] = set()
+        self._attempt_plans: dict[int, list[np.ndarray]] = {}
         self._holds = targets.holds
         self._fidelity: dict[int, dict[str, Any]] = {}
         t0 = time.perf_counter()
@@ -176,7 +178,7 @@ class Coordinator(PhaseSteps):
                 "coordinator_config": asdict(self.config),
             },
         )
-        return RetargetResult(rollout, report, dict(self._plans))
+        return RetargetResult(rollout, report, dict(self._plans), dict(self._attempt_plans))
 
     # ------------------------------------------------------------------ search
     def _phases(self, targets: DemoTargets) -> Iterator[tuple[str, HoldTargets, int]]:
@@ -196,6 +198,7 @@ class Coordinator(PhaseSteps):
             attempt = self._attempt(name, option.label)
             attempt.hold = k
             mark = len(self._exec.recorder)
+            attempt.start_step = mark
             try:
                 getattr(self, f"_{phase}")(hold, option, attempt)
             except RepeatedLeg:

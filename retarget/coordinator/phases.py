@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 import trimesh
+from numpy.typing import NDArray
 
 from demobridge_env.env import DemoBridgeEnv
 from demobridge_env.errors import DemoBridgeError
@@ -98,6 +99,7 @@ class PhaseSteps:
     _plan_time: float
     _failed_legs: set[tuple[object, ...]]
     _fidelity: dict[int, dict[str, Any]]
+    _attempt_plans: dict[int, list[NDArray[np.float64]]]
     _transport_place: Pose
 
     # ------------------------------------------------------------------ planning helpers
@@ -115,6 +117,7 @@ class PhaseSteps:
         t0 = time.perf_counter()
         try:
             plan = self.planner.plan(request)
+            self._attempt_plans.setdefault(attempt.number, []).append(plan.q)  # for viewers
             if (
                 plan.endpoint_position_error_m > PLAN_POSITION_TOLERANCE_M
                 or plan.endpoint_orientation_error_rad > PLAN_ORIENTATION_TOLERANCE_RAD
@@ -139,7 +142,9 @@ class PhaseSteps:
         t0 = time.perf_counter()
         try:
             request = PlanRequest(self.env.robot_q(), goal, attach=attach, seed=self.seed)
-            return self.planner.straight(request, ignore=ignore)
+            plan = self.planner.straight(request, ignore=ignore)
+            self._attempt_plans.setdefault(attempt.number, []).append(plan.q)
+            return plan
         finally:
             dt = time.perf_counter() - t0
             attempt.plan_time_s += dt

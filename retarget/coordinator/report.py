@@ -31,6 +31,7 @@ class Attempt:
     plan_time_s: float = 0.0
     steps: int = 0  # env steps it executed (rolled back unless committed)
     hold: int = 0  # which hold of the demonstration (0-based)
+    start_step: int = 0  # committed env steps before it began (where it sits in the rollout)
 
 
 @dataclass
