@@ -23,9 +23,9 @@ checks:
   preplace_position_m: 0.025
   success_wait_s: 2.0     # wait this long after the retreat for the task's success
 retries:
-  grasp_candidates: 6     # ranked grasp candidates, tried in order
+  grasp_candidates: 10    # ranked grasp candidates, tried in order
   goal_only_candidates: 2 # then the best ones again without the demonstrated path
   pause_raise_m: [0.03, 0.06]  # looser tracking: a demonstrated pause (a pour) raised,
   pause_untilt_deg: [15.0]     # then tilted less about the object's top (its spout)
   place_yaw_offsets_deg: [30.0, -30.0, 60.0, -60.0, 90.0, -90.0]  # looser: other headings
-  max_attempts: 40        # planned-and-executed attempts over the whole demonstration
+  max_attempts: 60        # planned-and-executed attempts over the whole demonstration

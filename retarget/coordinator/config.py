@@ -64,12 +64,12 @@ class CheckConfig:
 class RetryConfig:
     """Bounds on the search: candidates first, then routes, then looser tracking."""
 
-    grasp_candidates: int = 6  # ranked grasp candidates tried
+    grasp_candidates: int = 10  # ranked grasp candidates tried
     goal_only_candidates: int = 2  # best candidates retried without the demonstrated path
     pause_raise_m: tuple[float, ...] = (0.03, 0.06)  # a demonstrated pause (a pour), raised
     pause_untilt_deg: tuple[float, ...] = (15.0,)  # ... or tilted less about its top
     place_yaw_offsets_deg: tuple[float, ...] = (30.0, -30.0, 60.0, -60.0, 90.0, -90.0)
-    max_attempts: int = 40  # every planned-and-executed attempt counts
+    max_attempts: int = 60  # every planned-and-executed attempt counts
 
     def __post_init__(self) -> None:
         for name in ("grasp_candidates", "max_attempts"):
