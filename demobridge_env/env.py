@@ -3,9 +3,17 @@
 Observations follow LeRobot's gym convention: a Dict with ``agent_pos`` (7 joint angles and the
 gripper opening in metres), ``environment_state`` (position and wxyz quaternion of every object,
 in scene order) and, for ``obs_type="pixels_agent_pos"``, ``pixels`` (camera name -> HxWx3
-uint8). The action is an absolute joint-position target for the 7 arm joints plus a gripper
-command in [0, 1] (0 = open, 80 mm; 1 = closed), applied for one 20 Hz policy step of 25
-physics steps.
+uint8) from the scene's cameras and the Panda's ``wrist`` camera. The observation bounds are
+infinite: MuJoCo's joint limits are soft, and a joint pushed hard reads past its limit.
+
+The action (``control.py``) is, by ``control_mode``, absolute joint targets (``joint_pos``, the
+default), joint-target deltas (``joint_delta``) or a TCP pose delta solved by differential IK
+(``ee_delta_pose``), then a gripper command in [0, 1] (0 = open, 80 mm; 1 = closed); with
+``normalize_actions`` every value is in [-1, 1]. Values outside the action space are clipped
+(``info["action_clipped"]`` says when). Each 20 Hz policy step runs 25 physics steps.
+
+The reward (``rewards.py``) is the 0/1 success (``reward_type="sparse"``, the default) or a
+staged dense reward in [0, 1] (``"dense"``), its stages in ``info["reward_terms"]``.
 """
 
 from __future__ import annotations
@@ -20,10 +28,19 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 
-from demobridge_env.errors import DemoBridgeError, InvalidActionError, InvalidStateError
+from demobridge_env import rewards
+from demobridge_env.control import denormalize, make_controller
+from demobridge_env.errors import (
+    DemoBridgeError,
+    InvalidActionError,
+    InvalidStateError,
+    ResourceLimitError,
+)
+from demobridge_env.limits import ENV_PREFIX, limits
 from demobridge_env.pose import Pose
 from demobridge_env.rendering import LazyRenderer
 from demobridge_env.robot import panda_constants as pc
+from demobridge_env.robot.panda import WRIST_CAMERA
 from demobridge_env.scene.compiler import compile_scene
 from demobridge_env.scene_view import SceneView
 from demobridge_env.task import Task
@@ -31,8 +48,8 @@ from demobridge_env.task import Task
 ObsType = Literal["state", "pixels_agent_pos"]
 OBS_TYPES: tuple[str, ...] = ("state", "pixels_agent_pos")
 STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
-ACTION_DIM = pc.NUM_JOINTS + 1
 SETTLE_S = 0.25
+CLIP_REPORT_TOL = 1e-6  # info["action_clipped"] ignores float32 rounding at the bounds
 # q: 7 joint angles; object_poses: {name: Pose or 7-vector}; gripper_opening_m: start closed
 # on an object of this width (the gripper command is then "closed").
 RESET_OPTIONS = (
@@ -66,7 +83,15 @@ class DemoBridgeEnv(gym.Env[dict[str, Any], NDArray[np.float32]]):
         render_camera: str | None = None,
         control_hz: int = 20,
         terminate_on_success: bool = True,
+        control_mode: str = "joint_pos",
+        normalize_actions: bool = False,
+        reward_type: str = "sparse",
+        width: int | None = None,
+        height: int | None = None,
     ) -> None:
+        """``image_size`` (width, height) sizes the pixel observations; ``width`` and
+        ``height`` (as in Gymnasium's MuJoCo envs) size ``render()`` and, without an
+        ``image_size``, the pixel observations too. Unset, a camera's own resolution is used."""
         self._init_kwargs = dict(
             task=task,
             obs_type=obs_type,
@@ -76,9 +101,27 @@ class DemoBridgeEnv(gym.Env[dict[str, Any], NDArray[np.float32]]):
             render_camera=render_camera,
             control_hz=control_hz,
             terminate_on_success=terminate_on_success,
+            control_mode=control_mode,
+            normalize_actions=normalize_actions,
+            reward_type=reward_type,
+            width=width,
+            height=height,
         )
         if obs_type not in OBS_TYPES:
             raise DemoBridgeError(f"obs_type must be one of {OBS_TYPES}, got {obs_type!r}")
+        if reward_type not in rewards.REWARD_TYPES:
+            raise DemoBridgeError(
+                f"reward_type must be one of {rewards.REWARD_TYPES}, got {reward_type!r}"
+            )
+        if not isinstance(normalize_actions, bool):
+            raise DemoBridgeError(
+                f"normalize_actions must be True or False, got {normalize_actions!r}"
+            )
+        self._render_size = _check_size(width, height, "width/height")
+        if image_size is not None:
+            if not isinstance(image_size, Sequence) or len(image_size) != 2:
+                raise DemoBridgeError(f"image_size must be (width, height), got {image_size!r}")
+            _check_size(image_size[0], image_size[1], "image_size")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise DemoBridgeError(
                 f"render_mode must be one of {self.metadata['render_modes']} or None, "
@@ -90,6 +133,8 @@ class DemoBridgeEnv(gym.Env[dict[str, Any], NDArray[np.float32]]):
         self.render_mode = render_mode
         self.obs_type = obs_type
         self.terminate_on_success = terminate_on_success
+        self.reward_type = reward_type
+        self.normalize_actions = normalize_actions
 
         self.compiled = compile_scene(task.scene())
         self.model = self.compiled.model
@@ -104,6 +149,8 @@ class DemoBridgeEnv(gym.Env[dict[str, Any], NDArray[np.float32]]):
             )
         self.control_dt = self.n_substeps * physics_dt
         self.metadata = {**self.metadata, "render_fps": control_hz}
+        self.control_mode = control_mode
+        self.controller = make_controller(control_mode, self.control_dt)
 
         self._arm_qpos = np.array([self.model.joint(n).qposadr[0] for n in pc.JOINT_NAMES])
         self._arm_qvel = np.array([self.model.joint(n).dofadr[0] for n in pc.JOINT_NAMES])
@@ -117,27 +164,38 @@ class DemoBridgeEnv(gym.Env[dict[str, Any], NDArray[np.float32]]):
             [self.compiled.object_body_ids[n] for n in self.object_names], dtype=int
         )
 
+        # The scene's cameras, then the robot's own (not in a default camera choice).
+        self.available_cameras = self.compiled.camera_names + tuple(
+            c for c in (WRIST_CAMERA,) if mujoco.mj_name2id(self.model, _CAMERA, c) >= 0
+        )
         self.camera_names = self._choose_cameras(cameras)
         self._renderer = LazyRenderer(self.model)
-        self._image_sizes = {
-            name: self._camera_size(name, image_size) for name in self.camera_names
-        }
+        obs_size: tuple[int | None, int | None] | None = self._render_size
+        if image_size is not None:
+            obs_size = (int(image_size[0]), int(image_size[1]))
+        self._image_sizes = {name: self._camera_size(name, obs_size) for name in self.camera_names}
         self.render_camera = render_camera or (
             self.compiled.camera_names[0] if self.compiled.camera_names else None
         )
-        if self.render_camera is not None and self.render_camera not in self.compiled.camera_names:
+        if self.render_camera is not None and self.render_camera not in self.available_cameras:
             raise DemoBridgeError(
                 f"render_camera {self.render_camera!r} is not in the scene; "
-                f"cameras: {', '.join(self.compiled.camera_names)}"
+                f"cameras: {', '.join(self.available_cameras)}"
             )
 
+        # The controller's own units; with normalize_actions, [-1, 1] mapped onto them.
+        self._native_low, self._native_high = self.controller.bounds()
+        if normalize_actions:
+            self._action_low = -np.ones_like(self._native_low)
+            self._action_high = np.ones_like(self._native_high)
+        else:
+            self._action_low, self._action_high = self._native_low, self._native_high
         self.action_space = spaces.Box(
-            low=np.append(pc.Q_MIN, 0.0).astype(np.float32),
-            high=np.append(pc.Q_MAX, 1.0).astype(np.float32),
+            low=self._action_low.astype(np.float32),
+            high=self._action_high.astype(np.float32),
             dtype=np.float32,
         )
-        self._action_low = np.append(pc.Q_MIN, 0.0)
-        self._action_high = np.append(pc.Q_MAX, 1.0)
+        self.action_names = self.controller.action_names
         self.observation_space = self._make_observation_space()
         self._success_held_s = -1.0
         self._elapsed_steps = 0
@@ -145,33 +203,40 @@ class DemoBridgeEnv(gym.Env[dict[str, Any], NDArray[np.float32]]):
 
     # ------------------------------------------------------------------ set-up helpers
     def _choose_cameras(self, cameras: Sequence[str] | None) -> tuple[str, ...]:
+        available = self.available_cameras
+        listed = ", ".join(available) or "(none)"
         if self.obs_type == "state":
+            if cameras:
+                raise DemoBridgeError(
+                    f"cameras={list(cameras)} needs obs_type='pixels_agent_pos' (obs_type='state' "
+                    f"renders no images); cameras in scene {self.compiled.spec.name!r}: {listed}"
+                )
             return ()
-        available = self.compiled.camera_names
-        chosen = tuple(cameras) if cameras is not None else available
+        chosen = tuple(cameras) if cameras is not None else self.compiled.camera_names
         unknown = [c for c in chosen if c not in available]
         if unknown or not chosen:
             raise DemoBridgeError(
                 f"unknown camera(s) {unknown or '(none chosen)'}; "
-                f"cameras in scene {self.compiled.spec.name!r}: {', '.join(available) or '(none)'}"
+                f"cameras in scene {self.compiled.spec.name!r}: {listed}"
             )
         return chosen
 
-    def _camera_size(self, name: str, override: tuple[int, int] | None) -> tuple[int, int]:
-        """(height, width) of a camera's images."""
-        if override is not None:
-            width, height = override
-            return int(height), int(width)
+    def _camera_size(
+        self, name: str, override: tuple[int | None, int | None] | None
+    ) -> tuple[int, int]:
+        """(height, width) of a camera's images; ``override`` is (width, height), either None."""
         width, height = (int(v) for v in self.model.cam_resolution[self.model.camera(name).id])
+        if override is not None:
+            width = int(override[0]) if override[0] is not None else width
+            height = int(override[1]) if override[1] is not None else height
         return height, width
 
     def _make_observation_space(self) -> spaces.Dict:
         inf = np.inf
-        low = np.append(pc.Q_MIN, 0.0).astype(np.float32)
-        high = np.append(pc.Q_MAX, pc.GRIPPER_MAX_OPENING_M).astype(np.float32)
         entries: dict[str, spaces.Space[Any]] = {
-            # Joint readings can overshoot the limits slightly in contact; keep the bounds loose.
-            "agent_pos": spaces.Box(low - 0.1, high + 0.1, dtype=np.float32),
+            # Unbounded: MuJoCo's joint limits are soft, and random joint targets push joints
+            # 0.16 rad past them; the limits themselves are panda_constants.Q_MIN / Q_MAX.
+            "agent_pos": spaces.Box(-inf, inf, shape=(pc.NUM_JOINTS + 1,), dtype=np.float32),
             "environment_state": spaces.Box(
                 -inf, inf, shape=(7 * len(self.object_names),), dtype=np.float32
             ),
@@ -239,8 +304,13 @@ class DemoBridgeEnv(gym.Env[dict[str, Any], NDArray[np.float32]]):
         if not self._has_reset:
             raise DemoBridgeError("call reset() before step()")
         act = self._check_action(action)
-        self.data.ctrl[self._arm_act] = act[:7]
-        self.data.ctrl[self._grip_act] = pc.FINGER_MAX_M * (1.0 - act[7])
+        clipped = np.clip(act, self._action_low, self._action_high)
+        was_clipped = bool(np.any(np.abs(clipped - act) > CLIP_REPORT_TOL))
+        if self.normalize_actions:
+            clipped = denormalize(clipped, self._native_low, self._native_high)
+        q_target = self.controller.joint_targets(clipped[:-1], self.joint_targets())
+        self.data.ctrl[self._arm_act] = np.clip(q_target, pc.Q_MIN, pc.Q_MAX)
+        self.data.ctrl[self._grip_act] = pc.FINGER_MAX_M * (1.0 - clipped[-1])
         mujoco.mj_step(self.model, self.data, nstep=self.n_substeps)
         if not np.all(np.isfinite(self.data.qpos)):
             raise DemoBridgeError(
@@ -250,14 +320,21 @@ class DemoBridgeEnv(gym.Env[dict[str, Any], NDArray[np.float32]]):
         self._elapsed_steps += 1
         success = self._update_success(self.control_dt)
         terminated = bool(success and self.terminate_on_success)
-        return self._observation(), float(success), terminated, False, self._info(success)
+        info = self._info(success)
+        info["action_clipped"] = was_clipped
+        reward = float(success)
+        if self.reward_type == "dense":
+            terms = rewards.dense_terms(self.task_spec, self.view, success)
+            reward = terms.total
+            info["reward_terms"] = terms.as_dict()
+        return self._observation(), reward, terminated, False, info
 
     def render(self) -> NDArray[Any] | None:
         if self.render_mode is None:
             return None
         if self.render_camera is None:
             raise DemoBridgeError(f"scene {self.compiled.spec.name!r} has no camera to render")
-        size = self._camera_size(self.render_camera, None)
+        size = self._camera_size(self.render_camera, self._render_size)
         depth = self.render_mode == "depth_array"
         return self._renderer.render(self.data, self.render_camera, size, depth=depth)
 
@@ -271,6 +348,10 @@ class DemoBridgeEnv(gym.Env[dict[str, Any], NDArray[np.float32]]):
     def robot_q(self) -> NDArray[np.float64]:
         """The arm's 7 joint angles (rad), full precision."""
         return self.data.qpos[self._arm_qpos].copy()
+
+    def joint_targets(self) -> NDArray[np.float64]:
+        """The arm's 7 current joint-position targets (rad): what the delta modes add to."""
+        return self.data.ctrl[self._arm_act].copy()
 
     # ------------------------------------------------------------------ state save / restore
     def get_state(self) -> EnvState:
@@ -314,15 +395,16 @@ class DemoBridgeEnv(gym.Env[dict[str, Any], NDArray[np.float32]]):
             act = np.asarray(action, dtype=np.float64)
         except (TypeError, ValueError) as exc:
             raise InvalidActionError(f"action must be numeric, got {action!r}") from exc
-        if act.shape != (ACTION_DIM,):
+        dim = len(self.action_names)
+        if act.shape != (dim,):
             raise InvalidActionError(
-                f"action must have shape ({ACTION_DIM},) (7 joint targets in rad + gripper "
-                f"command in [0, 1]), got shape {act.shape}"
+                f"action must have shape ({dim},) for control_mode={self.control_mode!r} "
+                f"({', '.join(self.action_names)}), got shape {act.shape}"
             )
         if not np.all(np.isfinite(act)):
             bad = np.flatnonzero(~np.isfinite(act)).tolist()
             raise InvalidActionError(f"action has non-finite values at indices {bad}: {act}")
-        return np.clip(act, self._action_low, self._action_high)
+        return act
 
     def _update_success(self, dt: float) -> bool:
         """Evaluate the task's condition and how long it has held without a break.
@@ -375,3 +457,25 @@ class DemoBridgeEnv(gym.Env[dict[str, Any], NDArray[np.float32]]):
             self._np_random.bit_generator.state = saved["rng"]
         if saved["state"] is not None:
             self.set_state(saved["state"])
+
+
+_CAMERA = mujoco.mjtObj.mjOBJ_CAMERA
+
+
+def _check_size(width: Any, height: Any, what: str) -> tuple[int | None, int | None] | None:
+    """(width, height) checked as positive pixel counts within ``max_image_pixels``."""
+    if width is None and height is None:
+        return None
+    for name, value in (("width", width), ("height", height)):
+        if value is not None and (
+            isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1
+        ):
+            raise DemoBridgeError(f"{what}: {name} must be a positive integer, got {value!r}")
+    pixels = (width or 1) * (height or 1)
+    if pixels > limits().max_image_pixels:
+        raise ResourceLimitError(
+            f"{what}: {width} x {height} pixels exceeds the limit of "
+            f"{limits().max_image_pixels:,} (max_image_pixels; raise it with --limit "
+            f"max_image_pixels=N or {ENV_PREFIX}MAX_IMAGE_PIXELS)"
+        )
+    return (None if width is None else int(width), None if height is None else int(height))

@@ -26,6 +26,15 @@ class TaskInfo:
     success_hold_s: float = 0.0  # the success condition must hold this long, continuously
 
 
+@dataclass(frozen=True)
+class DenseGoal:
+    """What the staged dense reward measures now: the object to reach and grasp, and how far
+    it is from where success wants it (m; 0 once it is there; None: the task has no goal)."""
+
+    object_name: str
+    goal_distance_m: float | None = None
+
+
 class Task(ABC):
     """A manipulation task over one scene."""
 
@@ -42,6 +51,15 @@ class Task(ABC):
     @abstractmethod
     def success_condition(self, view: SceneView) -> bool:
         """Whether the goal condition holds in this instant (the env times ``success_hold_s``)."""
+
+    def dense_goal(self, view: SceneView) -> DenseGoal | None:
+        """The object ``reward_type="dense"`` shapes towards, and its distance to the goal.
+
+        The default: the scene's first graspable object, with no goal distance (a task without
+        a goal); None when nothing is graspable.
+        """
+        name = next((o.name for o in view.compiled.spec.objects if o.graspable), None)
+        return None if name is None else DenseGoal(name)
 
     def default_reset_options(self) -> dict[str, Any]:
         """Reset options this task always wants (a caller's own options override them)."""

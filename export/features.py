@@ -6,8 +6,9 @@ followed it (LeRobot's convention)::
     observation.state              (8,)     float32  agent_pos[t]: 7 joints (rad), gripper (m)
     observation.environment_state  (7K,)    float32  environment_state[t]: xyz (m), wxyz quat
     observation.images.<cam>       (H,W,3)  video    camera <cam> rendered from physics[t]
-    action                         (8,)     float32  actions[t]: 7 joint targets (rad), gripper
-                                                     command in [0, 1]
+    action                         (D,)     float32  actions[t] in the spec's control mode (the
+                                                     default joint_pos: 7 joint targets (rad),
+                                                     gripper command in [0, 1]; export.actions)
     next.reward                    (1,)     float32  rewards[t]
     next.success                   (1,)     bool     successes[t]: is_success after action t
 
@@ -21,8 +22,11 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
+from demobridge_env.control import CONTROL_MODES
 from demobridge_env.robot import panda_constants as pc
+from export.actions import action_names, convert_actions
 from export.errors import ExportError
 from retarget.rollout import Rollout
 
@@ -34,7 +38,7 @@ REWARD = "next.reward"
 SUCCESS = "next.success"
 
 STATE_NAMES = (*pc.JOINT_NAMES, "gripper_opening_m")
-ACTION_NAMES = (*(f"{name}_target" for name in pc.JOINT_NAMES), "gripper_command")
+ACTION_NAMES = action_names("joint_pos")  # the default control mode's
 POSE_FIELDS = ("x", "y", "z", "qw", "qx", "qy", "qz")
 
 
@@ -50,7 +54,8 @@ def environment_state_names(object_names: Sequence[str]) -> list[str]:
 
 @dataclass(frozen=True)
 class FeatureSpec:
-    """What an export writes: cameras and their image size, and whether object poses go in.
+    """What an export writes: cameras and their image size, whether object poses go in, and
+    the control mode (and normalisation) of the actions.
 
     ``image_size`` is ``(width, height)`` in pixels, as the env's ``image_size`` argument.
     """
@@ -59,6 +64,8 @@ class FeatureSpec:
     image_size: tuple[int, int]
     object_names: tuple[str, ...]
     environment_state: bool = True
+    control_mode: str = "joint_pos"
+    normalize_actions: bool = False
 
     def __post_init__(self) -> None:
         problems = []
@@ -71,8 +78,28 @@ class FeatureSpec:
         bad = [c for c in self.cameras if not c or "/" in c or "." in c]
         if bad:
             problems.append(f"camera names must be non-empty without '/' or '.', got {bad}")
+        if self.control_mode not in CONTROL_MODES:
+            problems.append(
+                f"control_mode must be one of {', '.join(CONTROL_MODES)}, got {self.control_mode!r}"
+            )
         if problems:
             raise ExportError("; ".join(problems))
+
+    @property
+    def action_names(self) -> tuple[str, ...]:
+        return action_names(self.control_mode, self.normalize_actions)
+
+    @property
+    def converts_actions(self) -> bool:
+        """Whether the actions differ from the rollout's recorded joint targets."""
+        return self.control_mode != "joint_pos" or self.normalize_actions
+
+    def episode_actions(self, rollout: Rollout) -> NDArray[np.float64]:
+        """The rollout's actions as this spec writes them, ``(N, D)``; raises
+        ``ActionConversionError`` for steps the control mode cannot express."""
+        if not self.converts_actions:
+            return rollout.actions
+        return convert_actions(rollout, self.control_mode, normalized=self.normalize_actions)
 
     def features(self) -> dict[str, dict[str, Any]]:
         """The ``features`` argument of ``LeRobotDataset.create``; every feature has names."""
@@ -89,23 +116,35 @@ class FeatureSpec:
                 "shape": (height, width, 3),
                 "names": ["height", "width", "channels"],
             }
-        features[ACTION] = {
-            "dtype": "float32",
-            "shape": (len(ACTION_NAMES),),
-            "names": list(ACTION_NAMES),
-        }
+        actions = list(self.action_names)
+        features[ACTION] = {"dtype": "float32", "shape": (len(actions),), "names": actions}
         features[REWARD] = {"dtype": "float32", "shape": (1,), "names": ["reward"]}
         features[SUCCESS] = {"dtype": "bool", "shape": (1,), "names": ["success"]}
         return features
 
 
 def frame(
-    rollout: Rollout, t: int, images: dict[str, np.ndarray], spec: FeatureSpec
+    rollout: Rollout,
+    t: int,
+    images: dict[str, np.ndarray],
+    spec: FeatureSpec,
+    actions: NDArray[np.float64] | None = None,
 ) -> dict[str, Any]:
-    """Step ``t`` of ``rollout`` as an ``add_frame`` dict; ``images`` are rendered at ``t``."""
+    """Step ``t`` of ``rollout`` as an ``add_frame`` dict; ``images`` are rendered at ``t``.
+
+    ``actions`` is ``spec.episode_actions(rollout)``, computed once per episode; it may be left
+    out only when the spec writes the recorded joint targets as they are.
+    """
+    if actions is None:
+        if spec.converts_actions:
+            raise ExportError(
+                f"frame() needs actions=spec.episode_actions(rollout) for control_mode="
+                f"{spec.control_mode!r}, normalize_actions={spec.normalize_actions}"
+            )
+        actions = rollout.actions
     out: dict[str, Any] = {
         STATE: rollout.agent_pos[t].astype(np.float32),
-        ACTION: rollout.actions[t].astype(np.float32),
+        ACTION: actions[t].astype(np.float32),
         REWARD: np.array([rollout.rewards[t]], dtype=np.float32),
         SUCCESS: np.array([bool(rollout.successes[t])]),
         "task": rollout.task_description,

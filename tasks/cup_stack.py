@@ -11,7 +11,7 @@ from demobridge_env.env import DemoBridgeEnv
 from demobridge_env.pose import Pose
 from demobridge_env.scene.spec import ObjectSpec, SceneSpec
 from demobridge_env.scene_view import SceneView
-from demobridge_env.task import Task, TaskInfo
+from demobridge_env.task import DenseGoal, Task, TaskInfo
 from tasks import common
 from tasks.objects import cup_parts
 
@@ -90,6 +90,15 @@ class CupStack(Task):
             and common.at_rest(view, "cup_small", tol.max_speed_mps, tol.max_ang_speed_radps)
             and not view.fingers_touch("cup_large")
         )
+
+    def dense_goal(self, view: SceneView) -> DenseGoal:
+        """The large cup, and how far its bottom is outside the tolerances on the small rim."""
+        tol = self.tolerances
+        large, small = view.object_position("cup_large"), view.object_position("cup_small")
+        rim = small + view.object_z_axis("cup_small") * SMALL_HEIGHT_M
+        off_axis = float(np.linalg.norm(large[:2] - small[:2])) - tol.max_axis_offset_m
+        off_height = abs(large[2] - rim[2]) - tol.max_height_error_m
+        return DenseGoal("cup_large", float(np.hypot(max(off_axis, 0.0), max(off_height, 0.0))))
 
 
 def make_env(**kwargs: Any) -> DemoBridgeEnv:

@@ -38,7 +38,7 @@ from demobridge_env.pose import Pose
 from demobridge_env.robot.reach import in_reach
 from demobridge_env.scene.spec import SceneSpec
 from demobridge_env.scene_view import SceneView
-from demobridge_env.task import Task, TaskInfo
+from demobridge_env.task import DenseGoal, Task, TaskInfo
 from tasks import common
 from tasks.goal_geometry import describe_goals, heading_error_rad, symmetric_about_z
 from tasks.poses import find_dwell, resting_pose, robust_pose, tilts_rad
@@ -255,6 +255,18 @@ class DemoGoal(Task):
     def goal_pose(self, name: str) -> Pose | None:
         """Where ``name`` must end up, or None if the demo does not move it."""
         return next((g.T_world_goal for g in self.goals if g.name == name), None)
+
+    def dense_goal(self, view: SceneView) -> DenseGoal | None:
+        """The first moved object (in the demo's order) still outside ``position_m`` of its
+        goal, and that distance; the last one (at distance 0) once all are in place. Air goals
+        are not shaped."""
+        if not self.goals:
+            return None
+        for goal in self.goals:
+            off = np.linalg.norm(view.object_position(goal.name) - goal.T_world_goal.position)
+            if off > self.tolerances.position_m:
+                return DenseGoal(goal.name, float(off - self.tolerances.position_m))
+        return DenseGoal(self.goals[-1].name, 0.0)
 
     def object_met(self, view: SceneView, goal: ObjectGoal) -> bool:
         """The end-state conditions for one moved object (not the air goal)."""

@@ -11,7 +11,7 @@ from demobridge_env.env import DemoBridgeEnv
 from demobridge_env.pose import Pose
 from demobridge_env.scene.spec import ObjectSpec, SceneSpec
 from demobridge_env.scene_view import SceneView
-from demobridge_env.task import Task, TaskInfo
+from demobridge_env.task import DenseGoal, Task, TaskInfo
 from tasks import common
 from tasks.objects import mug_parts, plate_parts
 
@@ -86,6 +86,14 @@ class MugOnPlate(Task):
             and common.at_rest(view, "mug", tol.max_speed_mps, tol.max_ang_speed_radps)
             and not view.fingers_touch("mug")
         )
+
+    def dense_goal(self, view: SceneView) -> DenseGoal:
+        """The mug, and how far its footprint is outside the plate's tolerances."""
+        tol = self.tolerances
+        mug, plate = view.object_position("mug"), view.object_position("plate")
+        off_center = float(np.linalg.norm(mug[:2] - plate[:2])) - tol.max_center_offset_m
+        off_height = abs(mug[2] - (plate[2] + PLATE_THICKNESS_M)) - tol.max_height_error_m
+        return DenseGoal("mug", float(np.hypot(max(off_center, 0.0), max(off_height, 0.0))))
 
 
 def make_env(**kwargs: Any) -> DemoBridgeEnv:

@@ -11,7 +11,7 @@ from demobridge_env.env import DemoBridgeEnv
 from demobridge_env.pose import Pose
 from demobridge_env.scene.spec import ObjectSpec, SceneSpec
 from demobridge_env.scene_view import SceneView
-from demobridge_env.task import Task, TaskInfo
+from demobridge_env.task import DenseGoal, Task, TaskInfo
 from tasks import common
 from tasks.objects import carton_parts, mug_parts
 
@@ -91,6 +91,15 @@ class PourMilk(Task):
             and float(np.linalg.norm(spout[:2] - mug[:2])) <= tol.max_spout_offset_m
             and tol.min_spout_height_m <= spout[2] - rim_z <= tol.max_spout_height_m
         )
+
+    def dense_goal(self, view: SceneView) -> DenseGoal:
+        """The carton, and how far its spout is outside the pouring window over the mug."""
+        tol = self.tolerances
+        spout, mug = self.spout_position(view), view.object_position("mug")
+        above_rim = spout[2] - (mug[2] + MUG_HEIGHT_M)
+        off_axis = float(np.linalg.norm(spout[:2] - mug[:2])) - tol.max_spout_offset_m
+        off_height = max(tol.min_spout_height_m - above_rim, above_rim - tol.max_spout_height_m)
+        return DenseGoal("carton", float(np.hypot(max(off_axis, 0.0), max(off_height, 0.0))))
 
 
 def make_env(**kwargs: Any) -> DemoBridgeEnv:

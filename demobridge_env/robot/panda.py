@@ -21,6 +21,7 @@ from demobridge_env.robot.panda_constants import (
 )
 
 SPHERES_FORMAT_VERSION = 1
+WRIST_CAMERA = "wrist"  # the camera on the hand (panda.xml), 224 x 224 by default
 SPHERE_BODY_NAMES = (*LINK_NAMES, *FINGER_BODY_NAMES)
 _SPHERES_KEYS = ("format_version", "spheres")
 

@@ -159,6 +159,11 @@
                       <geom class="visual" type="box" pos="0 0 0.0292" size="0.03 0.1 0.0292"/>
                       <geom class="collision" type="box" pos="0 0 0.0292" size="0.03 0.1 0.0292"/>
                       <site name="tcp" pos="0 0 0.1034" size="0.005" group="4"/>
+                      <!-- Wrist camera: on the side of the hand, off the closing (y) axis, looking
+                           past the fingertips at a point 18 cm out along the approach axis; the
+                           fingers show at the bottom of the image. -->
+                      <camera name="wrist" pos="0.06 0 0.065" xyaxes="0 1 0 0.886 0 0.463"
+                              fovy="70" resolution="224 224"/>
 
                       <body name="left_finger" pos="0 0 0.0584" gravcomp="1">
                         <inertial pos="0 0.014 0.029" mass="0.015"
