@@ -148,7 +148,7 @@ def test_scene_env_without_scene_is_a_clear_error() -> None:
 
 def test_unknown_camera_lists_cameras() -> None:
     with pytest.raises(DemoBridgeError, match="front"):
-        gym.make("demobridge/MugOnPlate-v0", obs_type="pixels_agent_pos", cameras=["wrist"])
+        gym.make("demobridge/MugOnPlate-v0", obs_type="pixels_agent_pos", cameras=["ceiling"])
 
 
 def test_render_modes_give_images() -> None:
