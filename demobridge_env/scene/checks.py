@@ -1,4 +1,5 @@
-"""Scene-wide checks that span fields: joint limits, name clashes, objects sunk into the table."""
+"""Scene-wide checks that span fields: joint limits, name clashes, objects sunk into the table,
+and the resource limits on objects, parts and camera pixels (``demobridge_env.limits``)."""
 
 from __future__ import annotations
 
@@ -7,12 +8,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from demobridge_env.errors import MeshLoadError
+from demobridge_env.errors import InvalidSceneError, MeshLoadError, ResourceLimitError
+from demobridge_env.limits import limits
 from demobridge_env.pose import Pose
 from demobridge_env.robot import panda_constants as pc
 from demobridge_env.scene.fields import FieldReader
 from demobridge_env.scene.meshes import load_mesh
-from demobridge_env.scene.spec import ObjectSpec, PartSpec, RobotSpec, TableSpec
+from demobridge_env.scene.spec import CameraSpec, ObjectSpec, PartSpec, RobotSpec, TableSpec
+from demobridge_env.yaml_safe import cap_problems, limit_hint, shorten
 
 TABLE_BODY_NAME = "table"
 # Body names the compiled scene already uses; objects may not take them.
@@ -24,6 +27,8 @@ RESERVED_BODY_NAMES: tuple[str, ...] = (
 )
 # How far an object may start below the table top (m) before it is an error.
 BELOW_TABLE_TOL_M = 1e-3
+# The smallest offscreen buffer a compiled scene gets (width, height), for rendering views.
+MIN_OFFSCREEN_SIZE = (640, 480)
 
 
 @dataclass(frozen=True)
@@ -64,6 +69,52 @@ def check_scene(
     if table is not None:
         for obj in objects:
             _check_above_table(reader, table, obj)
+
+
+def problems_error(reader: FieldReader) -> InvalidSceneError:
+    """The error for every problem ``reader`` found: the first ``max_problems_listed`` listed,
+    then how many more there were."""
+    total = len(reader.problems) + reader.omitted
+    error = InvalidSceneError(reader.source, cap_problems(reader.problems, total))
+    if reader.omitted:  # the header counts every problem found, not only those listed
+        header, _, rest = str(error).partition("\n")
+        header = header.replace(f"{len(error.problems)} problem(s)", f"{total:,} problem(s)")
+        error.args = (f"{header}\n{rest}",)
+    return error
+
+
+def check_count(source: str, path: str, count: int, limit_name: str) -> None:
+    """Raise ``ResourceLimitError`` if a list holds more entries than the named limit."""
+    limit = getattr(limits(), limit_name)
+    if count > limit:
+        raise ResourceLimitError(
+            f"{source}: {path}: {count:,} entries, over the limit of {limit:,} "
+            f"({limit_hint(limit_name)})"
+        )
+
+
+def check_camera_pixels(source: str, path: str, width: int, height: int) -> None:
+    """Raise ``ResourceLimitError`` if one camera has more than ``max_camera_pixels``."""
+    limit = limits().max_camera_pixels
+    if width * height > limit:
+        raise ResourceLimitError(
+            f"{source}: {path}: {shorten(width)} x {shorten(height)} pixels, over the limit "
+            f"of {limit:,} ({limit_hint('max_camera_pixels')})"
+        )
+
+
+def check_offscreen_pixels(source: str, cameras: Sequence[CameraSpec]) -> None:
+    """The offscreen buffer MuJoCo renders into (the widest by the tallest camera, at least
+    ``MIN_OFFSCREEN_SIZE``) within ``max_camera_pixels``."""
+    width = max([MIN_OFFSCREEN_SIZE[0], *(c.width for c in cameras)])
+    height = max([MIN_OFFSCREEN_SIZE[1], *(c.height for c in cameras)])
+    limit = limits().max_camera_pixels
+    if width * height > limit:
+        raise ResourceLimitError(
+            f"{source}: cameras: the offscreen buffer (the widest by the tallest camera) would "
+            f"be {width:,} x {height:,} pixels, over the limit of {limit:,} "
+            f"({limit_hint('max_camera_pixels')})"
+        )
 
 
 def _check_q_init(reader: FieldReader, robot: RobotSpec) -> None:

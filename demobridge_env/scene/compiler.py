@@ -22,17 +22,17 @@ import numpy as np
 from demobridge_env.errors import DemoBridgeError
 from demobridge_env.pose import Pose
 from demobridge_env.robot import panda_constants as pc
-from demobridge_env.scene.checks import TABLE_BODY_NAME
+from demobridge_env.scene.checks import MIN_OFFSCREEN_SIZE, TABLE_BODY_NAME
 from demobridge_env.scene.loader import validate_scene
 from demobridge_env.scene.meshes import HullParams
 from demobridge_env.scene.mjcf_objects import add_object
 from demobridge_env.scene.spec import CameraSpec, SceneSpec, TableSpec
+from demobridge_env.yaml_safe import FILE_ERRORS
 
 TIMESTEP_S = 0.002
 INIT_KEYFRAME = "init"
 # The floor sits this far below a table top at z = 0 (a table top higher up stands on z = 0).
 TABLE_STANDARD_HEIGHT_M = 0.75
-MIN_OFFSCREEN_SIZE = (640, 480)
 _TABLE_RGBA = (0.62, 0.5, 0.38, 1.0)
 _FLOOR_RGBA = (0.35, 0.37, 0.4, 1.0)
 _LEG_HALF_WIDTH_M = 0.025
@@ -62,16 +62,22 @@ def compile_scene(
     concave collision meshes (defaults: ``HullParams()``, ``meshes.hull_cache_dir()``).
     """
     validate_scene(spec)
-    mj = _robot_root(spec)
-    _set_physics_options(mj)
-    _add_table(mj, spec.table)
-    for obj in spec.objects:
-        add_object(mj, obj, hull_params, hull_cache_dir)
-    camera_names = tuple(name for cam in spec.cameras for name in _add_camera(mj, cam))
-    _set_lights_and_visual(mj, spec.cameras)
-    key = mj.add_key(name=INIT_KEYFRAME)  # filled in once the qpos layout is known
-    model = _compile(mj, spec)
-    _fill_init_keyframe(key, model, spec)
+    try:
+        mj = _robot_root(spec)
+        _set_physics_options(mj)
+        _add_table(mj, spec.table)
+        for obj in spec.objects:
+            add_object(mj, obj, hull_params, hull_cache_dir)
+        camera_names = tuple(name for cam in spec.cameras for name in _add_camera(mj, cam))
+        _set_lights_and_visual(mj, spec.cameras)
+        key = mj.add_key(name=INIT_KEYFRAME)  # filled in once the qpos layout is known
+        model = _compile(mj, spec)
+        _fill_init_keyframe(key, model, spec)
+    except FILE_ERRORS as exc:  # mesh and hull work on files: the last line of defence
+        raise DemoBridgeError(
+            f"scene {spec.name!r} ({spec.source}) failed to compile: "
+            f"{type(exc).__name__}: {str(exc)[:300]}"
+        ) from exc
     object_body_ids = {o.name: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, o.name)
                        for o in spec.objects}  # fmt: skip
     free_joints = {o.name: model.joint(f"{o.name}/free").id for o in spec.objects if o.graspable}

@@ -33,11 +33,19 @@ half-length) (2), sphere (radius,) (1). A ``pose`` needs ``position``; ``quat_wx
 identity. A camera pose may give a world point ``lookat`` instead of ``quat_wxyz``: the camera's
 -z axis points at it with world +z up (+y up when looking straight down). A stereo camera
 expands to ``<name>_left`` and ``<name>_right``. Relative mesh paths resolve against the YAML
-file's folder; ``save_scene`` writes them relative to the new file when they lie under it.
+file's folder (``load_scene(..., allow_outside_paths=False)`` keeps them inside it);
+``save_scene`` writes them relative to the new file when they lie under it.
+
+Bounds: every number is finite and within ±1e4 (``fields.MAX_MAGNITUDE``); sizes, scales,
+masses and frictions are at least 1e-6 (``fields.MIN_POSITIVE``); names have at most 200
+characters; ``format_version`` is the integer 1. The file, its YAML aliases and nesting, the
+objects (and cameras), parts, mesh vertices and camera pixels stay within
+``demobridge_env.limits`` or raise ``ResourceLimitError``.
 
 Every problem is reported at once, in one ``InvalidSceneError`` whose lines name the file and
-the key path, e.g. ``scene.yaml: objects[2].mass_kg: must be > 0, got -1``. A spec built in
-code is checked by the same rules with ``validate_scene`` (``compile_scene`` calls it).
+the key path, e.g. ``scene.yaml: objects[2].mass_kg: must be > 0, got -1`` (the first
+``max_problems_listed``, then how many more). A spec built in code is checked by the same
+rules with ``validate_scene`` (``compile_scene`` calls it).
 """
 
 from __future__ import annotations
@@ -46,12 +54,17 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-import yaml
-
 from demobridge_env.errors import InvalidSceneError
 from demobridge_env.pose import Pose
-from demobridge_env.scene.checks import CameraName, LocatedObject, check_scene
+from demobridge_env.scene.checks import (
+    CameraName,
+    LocatedObject,
+    check_camera_pixels,
+    check_count,
+    check_offscreen_pixels,
+    check_scene,
+    problems_error,
+)
 from demobridge_env.scene.fields import FieldReader
 from demobridge_env.scene.spec import (
     CAMERA_KINDS,
@@ -66,6 +79,10 @@ from demobridge_env.scene.spec import (
     SceneSpec,
     TableSpec,
 )
+from demobridge_env.scene.writer import save_scene, scene_to_dict
+from demobridge_env.yaml_safe import FILE_ERRORS, read_yaml, shorten, shorten_text
+
+__all__ = ["load_scene", "save_scene", "scene_from_dict", "scene_to_dict", "validate_scene"]
 
 SUPPORTED_FORMAT_VERSIONS: tuple[int, ...] = (SCENE_FORMAT_VERSION,)
 
@@ -82,83 +99,77 @@ _SIZE_MEANING = {"box": "half extents x, y, z", "cylinder": "radius, half-length
                  "capsule": "radius, half-length", "sphere": "radius"}  # fmt: skip
 
 
-class _UniqueKeyLoader(yaml.SafeLoader):
-    """A safe loader that rejects duplicate mapping keys instead of keeping the last one."""
+def load_scene(path: str | Path, allow_outside_paths: bool = True) -> SceneSpec:
+    """Read and validate a scene YAML file; raises ``InvalidSceneError`` listing every problem.
 
-    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
-        seen: set[Any] = set()
-        for key_node, _ in node.value:
-            key = self.construct_object(key_node, deep=deep)
-            if key in seen:
-                raise yaml.constructor.ConstructorError(
-                    "while constructing a mapping",
-                    node.start_mark,
-                    f"found duplicate key {key!r}",
-                    key_node.start_mark,
-                )
-            seen.add(key)
-        return super().construct_mapping(node, deep=deep)
-
-
-def load_scene(path: str | Path) -> SceneSpec:
-    """Read and validate a scene YAML file; raises ``InvalidSceneError`` listing every problem."""
+    The file is read within the limits of ``demobridge_env.limits`` (size, YAML aliases and
+    nesting, objects, parts, mesh vertices, camera pixels); past one it raises
+    ``ResourceLimitError``. With ``allow_outside_paths=False`` a mesh path that resolves
+    (symlinks followed) outside the scene file's folder is a problem, so a scene from an
+    untrusted source can only read meshes that came with it.
+    """
     path = Path(path)
     source = str(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InvalidSceneError(source, [f"{source}: cannot read the file: {exc}"]) from exc
-    try:
-        data = yaml.load(text, Loader=_UniqueKeyLoader)  # a SafeLoader subclass
-    except yaml.YAMLError as exc:
-        raise InvalidSceneError(source, [_yaml_problem(source, exc)]) from exc
-    return scene_from_dict(data, source, base_dir=path.resolve().parent)
 
+    def error(message: str) -> InvalidSceneError:
+        return InvalidSceneError(source, [message])
 
-def _yaml_problem(source: str, exc: yaml.YAMLError) -> str:
-    mark = getattr(exc, "problem_mark", None)
-    where = f"{source}:{mark.line + 1}:{mark.column + 1}" if mark is not None else source
-    problem = getattr(exc, "problem", None) or str(exc)
-    return f"{where}: YAML syntax error: {problem}"
+    data = read_yaml(path, "max_scene_file_bytes", "the scene file", error)
+    try:
+        base = path.resolve().parent
+        return scene_from_dict(data, source, base, allow_outside_paths=allow_outside_paths)
+    except FILE_ERRORS as exc:  # mesh reads in the checks; a last line of defence
+        raise error(f"{source}: cannot read the scene: {type(exc).__name__}: "
+                    f"{shorten_text(str(exc))}") from exc  # fmt: skip
 
 
 def scene_from_dict(
-    data: Any, source: str = "<memory>", base_dir: str | Path | None = None
+    data: Any,
+    source: str = "<memory>",
+    base_dir: str | Path | None = None,
+    allow_outside_paths: bool = True,
 ) -> SceneSpec:
     """Validate parsed YAML data and build a ``SceneSpec``.
 
-    Relative mesh paths resolve against ``base_dir`` (default: the current directory).
+    Relative mesh paths resolve against ``base_dir`` (default: the current directory); unless
+    ``allow_outside_paths``, they must resolve inside it.
     """
-    reader = FieldReader(source)
+    reader = FieldReader(source, allow_outside_paths)
     base = Path(base_dir) if base_dir is not None else Path.cwd()
     top = reader.mapping(data, "", _TOP_KEYS, required=("format_version", "name"))
     if top is None:
-        raise InvalidSceneError(source, reader.problems)
+        raise problems_error(reader)
     version = top.get("format_version")
     if "format_version" in top and (
-        isinstance(version, bool) or version not in SUPPORTED_FORMAT_VERSIONS
+        type(version) is not int or version not in SUPPORTED_FORMAT_VERSIONS
     ):
         supported = ", ".join(str(v) for v in SUPPORTED_FORMAT_VERSIONS)
-        reader.error("format_version", f"unsupported version {version!r}; supported: {supported}")
+        reader.error("format_version", f"unsupported version {shorten(version)}; "
+                                       f"supported: {supported} (an integer)")  # fmt: skip
     name = reader.name(top.get("name"), "name") if "name" in top else None
     table = _table(reader, top.get("table", {}))
     robot = _robot(reader, top.get("robot", {}))
     # Names are collected even from entries with other problems, so clashes are all reported.
     object_names: list[tuple[str, str]] = []
     camera_names: list[CameraName] = []
+    raw_objects = reader.sequence(top.get("objects", []), "objects")
+    raw_cameras = reader.sequence(top.get("cameras", []), "cameras")
+    check_count(source, "objects", len(raw_objects), "max_objects")
+    check_count(source, "cameras", len(raw_cameras), "max_objects")
     objects = [
         obj
-        for i, raw in enumerate(reader.sequence(top.get("objects", []), "objects"))
+        for i, raw in enumerate(raw_objects)
         if (obj := _object(reader, raw, f"objects[{i}]", base, object_names)) is not None
     ]
     cameras = [
         cam
-        for i, raw in enumerate(reader.sequence(top.get("cameras", []), "cameras"))
+        for i, raw in enumerate(raw_cameras)
         if (cam := _camera(reader, raw, f"cameras[{i}]", camera_names)) is not None
     ]
+    check_offscreen_pixels(source, cameras)
     check_scene(reader, table, robot, objects, object_names, camera_names)
-    if reader.problems or name is None or table is None or robot is None:
-        raise InvalidSceneError(source, reader.problems)
+    if reader.problems or reader.omitted or name is None or table is None or robot is None:
+        raise problems_error(reader)
     return SceneSpec(
         name=name,
         table=table,
@@ -263,6 +274,7 @@ def _object_parts(
         raw_parts, part_paths = [obj["shape"]], (f"{path}.shape",)
     elif "parts" in obj:
         raw_parts = reader.sequence(obj["parts"], f"{path}.parts", nonempty=True)
+        check_count(reader.source, f"{path}.parts", len(raw_parts), "max_parts")
         part_paths = tuple(f"{path}.parts[{j}]" for j in range(len(raw_parts)))
     else:
         reader.error(path, "missing its geometry: give 'shape' (one part) or 'parts' (a list)")
@@ -278,7 +290,8 @@ def _part(reader: FieldReader, raw: Any, path: str, base: Path) -> PartSpec | No
         return None
     kind = raw["type"]
     if kind not in PART_KINDS:
-        reader.error(f"{path}.type", f"unknown type {kind!r}; valid types: {', '.join(PART_KINDS)}")
+        valid = ", ".join(PART_KINDS)
+        reader.error(f"{path}.type", f"unknown type {shorten(kind)}; valid types: {valid}")
         reader.mapping(raw, path, _ANY_PART_KEYS)
         return None
     is_primitive = kind in PRIMITIVE_KINDS
@@ -326,7 +339,7 @@ def _camera(reader: FieldReader, raw: Any, path: str, names: list[CameraName]) -
     kind = cam.get("kind", "mono")
     if kind not in CAMERA_KINDS:
         valid = ", ".join(CAMERA_KINDS)
-        reader.error(f"{path}.kind", f"unknown kind {kind!r}; valid kinds: {valid}")
+        reader.error(f"{path}.kind", f"unknown kind {shorten(kind)}; valid kinds: {valid}")
         kind = None
     if name is not None and kind is not None:
         expanded = CameraSpec(name=name, T_world_camera=Pose(), kind=kind).mujoco_names()
@@ -338,6 +351,8 @@ def _camera(reader: FieldReader, raw: Any, path: str, names: list[CameraName]) -
         fovy = None
     width = reader.integer(cam.get("width", 224), f"{path}.width", positive=True)
     height = reader.integer(cam.get("height", 224), f"{path}.height", positive=True)
+    if width is not None and height is not None:
+        check_camera_pixels(reader.source, f"{path}.width x height", width, height)
     baseline = None
     if cam.get("baseline_m") is not None:
         baseline = reader.number(cam["baseline_m"], f"{path}.baseline_m", positive=True)
@@ -358,102 +373,3 @@ def _camera(reader: FieldReader, raw: Any, path: str, names: list[CameraName]) -
         kind=kind,
         baseline_m=baseline,
     )
-
-
-def scene_to_dict(spec: SceneSpec, base_dir: str | Path | None = None) -> dict[str, Any]:
-    """The YAML layout of ``spec``. Mesh paths under ``base_dir`` are written relative to it."""
-    base = Path(base_dir).resolve() if base_dir is not None else None
-    table = spec.table
-    data: dict[str, Any] = {
-        "format_version": SCENE_FORMAT_VERSION,
-        "name": spec.name,
-        "table": {
-            "size_xy_m": _floats(table.size_xy_m),
-            "height_m": float(table.height_m),
-            "center_xy_m": _floats(table.center_xy_m),
-            "thickness_m": float(table.thickness_m),
-            "friction": float(table.friction),
-        },
-        "robot": {"base": _pose_dict(spec.robot.T_world_base)},
-        "objects": [_object_dict(obj, base) for obj in spec.objects],
-        "cameras": [_camera_dict(cam) for cam in spec.cameras],
-    }
-    if spec.robot.q_init is not None:
-        data["robot"]["q_init"] = _floats(spec.robot.q_init)
-    return data
-
-
-def save_scene(spec: SceneSpec, path: str | Path) -> None:
-    """Write ``spec`` as a YAML scene file that ``load_scene`` reads back to an equal spec."""
-    path = Path(path)
-    data = scene_to_dict(spec, base_dir=path.resolve().parent)
-    text = yaml.safe_dump(data, sort_keys=False, default_flow_style=None, width=100)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(text, encoding="utf-8")
-
-
-def _floats(values: Any) -> list[float]:
-    return [float(v) for v in np.asarray(values, dtype=np.float64).reshape(-1)]
-
-
-def _pose_dict(pose: Pose) -> dict[str, list[float]]:
-    return {"position": _floats(pose.position), "quat_wxyz": _floats(pose.quat_wxyz)}
-
-
-def _path_str(path: Path, base: Path | None) -> str:
-    resolved = Path(path).expanduser().resolve()
-    if base is not None and resolved.is_relative_to(base):
-        return resolved.relative_to(base).as_posix()
-    return str(resolved)
-
-
-def _part_dict(part: PartSpec, base: Path | None) -> dict[str, Any]:
-    data: dict[str, Any] = {"type": part.kind}
-    if part.kind == "mesh":
-        if part.mesh is not None:
-            data["mesh"] = _path_str(part.mesh, base)
-        if part.collision_mesh is not None:
-            data["collision_mesh"] = _path_str(part.collision_mesh, base)
-        scale = _floats(part.scale)
-        data["scale"] = scale[0] if len(set(scale)) == 1 else scale
-    else:
-        data["size"] = _floats(part.size)
-    identity = Pose()
-    if not (
-        np.array_equal(part.T_object_part.position, identity.position)
-        and np.array_equal(part.T_object_part.quat_wxyz, identity.quat_wxyz)
-    ):
-        data["pose"] = _pose_dict(part.T_object_part)
-    if part.rgba is not None:
-        data["rgba"] = _floats(part.rgba)
-    return data
-
-
-def _object_dict(obj: ObjectSpec, base: Path | None) -> dict[str, Any]:
-    data: dict[str, Any] = {"name": obj.name}
-    if len(obj.parts) == 1:
-        data["shape"] = _part_dict(obj.parts[0], base)
-    else:
-        data["parts"] = [_part_dict(p, base) for p in obj.parts]
-    data.update(
-        pose=_pose_dict(obj.T_world_object),
-        mass_kg=float(obj.mass_kg),
-        friction=float(obj.friction),
-        graspable=bool(obj.graspable),
-        rgba=_floats(obj.rgba),
-    )
-    return data
-
-
-def _camera_dict(cam: CameraSpec) -> dict[str, Any]:
-    data: dict[str, Any] = {
-        "name": cam.name,
-        "kind": cam.kind,
-        "pose": _pose_dict(cam.T_world_camera),
-        "fovy_deg": float(cam.fovy_deg),
-        "width": int(cam.width),
-        "height": int(cam.height),
-    }
-    if cam.baseline_m is not None:
-        data["baseline_m"] = float(cam.baseline_m)
-    return data

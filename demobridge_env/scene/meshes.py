@@ -4,6 +4,9 @@
 concatenated with its scene transforms applied) and scales it. Only the geometry is kept:
 materials and textures are dropped, since objects are coloured by their rgba. Meshes are used
 in the units and axes the file stores them in; glTF's y-up convention is not converted.
+A file over ``max_mesh_file_bytes`` or with more than ``max_mesh_vertices`` vertices is
+refused (``ResourceLimitError``), and so is one whose scaled vertices reach beyond
+``MAX_VERTEX_M``; an unreadable, empty or non-finite one is a ``MeshLoadError``.
 
 ``collision_hulls`` turns a mesh into convex pieces for MuJoCo, which collides meshes by their
 convex hulls: a convex (or nearly convex) watertight mesh becomes its hull; anything else is
@@ -18,6 +21,7 @@ import functools
 import hashlib
 import json
 import os
+import stat
 import tempfile
 import warnings
 from collections.abc import Sequence
@@ -27,8 +31,11 @@ from typing import Any
 
 import numpy as np
 import trimesh
+from scipy.spatial import QhullError
 
-from demobridge_env.errors import MeshLoadError
+from demobridge_env.errors import MeshLoadError, ResourceLimitError
+from demobridge_env.limits import check_file_size, limits
+from demobridge_env.yaml_safe import limit_hint
 
 MESH_EXTENSIONS: tuple[str, ...] = (".obj", ".stl", ".glb", ".gltf", ".ply")
 CACHE_ENV_VAR = "DEMOBRIDGE_CACHE"
@@ -36,6 +43,10 @@ CACHE_ENV_VAR = "DEMOBRIDGE_CACHE"
 _HULL_CACHE_VERSION = 2
 # Hulls smaller than this (m^3, a 1 mm cube) are dropped: MuJoCo rejects degenerate meshes.
 _MIN_HULL_VOLUME_M3 = 1e-9
+# A collision mesh whose convex hull holds less than this (m^3, MuJoCo's mjMINVAL) is flat.
+_MIN_SOLID_VOLUME_M3 = 1e-15
+# Scaled mesh vertices must lie within this of the part frame's origin (m).
+MAX_VERTEX_M = 1e4
 
 
 @dataclass(frozen=True)
@@ -71,17 +82,23 @@ def scale_vector(scale: float | Sequence[float]) -> tuple[float, float, float]:
 
 def load_mesh(path: str | Path, scale: float | Sequence[float] = 1.0) -> trimesh.Trimesh:
     """Load a triangle mesh and scale it; raises ``MeshLoadError`` naming the file and reason."""
-    resolved = Path(path).expanduser().resolve()
+    try:
+        resolved = Path(path).expanduser().resolve()
+        info = resolved.stat()
+    except (OSError, RuntimeError, ValueError) as exc:  # a loop, a long name, a NUL byte
+        raise MeshLoadError(f"{str(path)[:300]}: mesh file not found ({exc})") from exc
     if resolved.suffix.lower() not in MESH_EXTENSIONS:
         raise MeshLoadError(
-            f"{resolved}: unsupported mesh extension {resolved.suffix!r}; "
+            f"{resolved}: unsupported mesh extension {resolved.suffix[:40]!r}; "
             f"valid: {' '.join(MESH_EXTENSIONS)}"
         )
-    try:
-        stat = resolved.stat()
-    except OSError as exc:
-        raise MeshLoadError(f"{resolved}: mesh file not found ({exc.strerror})") from exc
-    mesh = _load_cached(str(resolved), stat.st_mtime_ns, stat.st_size, scale_vector(scale))
+    if not stat.S_ISREG(info.st_mode):
+        raise MeshLoadError(f"{resolved}: not a regular file")
+    check_file_size(resolved, info.st_size, "max_mesh_file_bytes", "the mesh file")
+    scale_xyz = scale_vector(scale)
+    if not all(np.isfinite(scale_xyz)) or min(scale_xyz) <= 0:
+        raise MeshLoadError(f"{resolved}: the scale must be finite and > 0, got {scale_xyz}")
+    mesh = _load_cached(str(resolved), info.st_mtime_ns, info.st_size, scale_xyz)
     return mesh.copy()
 
 
@@ -100,14 +117,30 @@ def _load_cached(
         loaded = loaded.to_mesh()
     if not isinstance(loaded, trimesh.Trimesh):
         raise MeshLoadError(f"{path}: not a triangle mesh (got {type(loaded).__name__})")
+    if len(loaded.vertices) > limits().max_mesh_vertices:
+        raise ResourceLimitError(
+            f"{path}: the mesh has {len(loaded.vertices):,} vertices, over the limit of "
+            f"{limits().max_mesh_vertices:,} ({limit_hint('max_mesh_vertices')})"
+        )
     if len(loaded.faces) == 0:
         raise MeshLoadError(f"{path}: the mesh has no faces")
     if not np.all(np.isfinite(loaded.vertices)):
         raise MeshLoadError(f"{path}: the mesh has non-finite vertices")
     # Geometry only: drop materials and textures (objects are coloured by rgba), and merge the
     # vertices that texture seams had split.
-    mesh = trimesh.Trimesh(vertices=loaded.vertices, faces=loaded.faces, process=True)
-    mesh.apply_scale(scale)
+    try:
+        mesh = trimesh.Trimesh(vertices=loaded.vertices, faces=loaded.faces, process=True)
+        mesh.apply_scale(scale)
+    except (ValueError, IndexError, OverflowError) as exc:  # faces naming missing vertices
+        raise MeshLoadError(f"{path}: cannot read mesh ({type(exc).__name__}: {exc})") from exc
+    if len(mesh.faces) == 0:
+        raise MeshLoadError(f"{path}: the mesh has no faces once merged")
+    reach = float(np.abs(mesh.vertices).max())
+    if not reach <= MAX_VERTEX_M:
+        raise MeshLoadError(
+            f"{path}: scaled by {scale}, the mesh reaches {reach:g} m from its origin, "
+            f"beyond {MAX_VERTEX_M:g} m"
+        )
     return mesh
 
 
@@ -126,27 +159,54 @@ def collision_hulls(
     """Convex pieces whose union approximates ``mesh`` (at most ``params.max_hulls``).
 
     ``cache_dir`` defaults to ``hull_cache_dir()``. CoACD failures fall back to the single
-    convex hull with a warning.
+    convex hull with a warning. Raises ``MeshLoadError`` for a mesh without volume (a single
+    triangle, a flat sheet).
     """
     params = params if params is not None else HullParams()
-    if _is_nearly_convex(mesh, params.convex_ratio):
-        return [mesh.convex_hull]
+    hull = convex_hull(mesh)
+    if _is_nearly_convex(mesh, hull, params.convex_ratio):
+        return [hull]
     cache_path = (cache_dir if cache_dir is not None else hull_cache_dir()) / (
         _cache_key(mesh, params) + ".npz"
     )
     hulls = _read_cache(cache_path)
     if hulls is None:
-        hulls = _decompose(mesh, params)
+        hulls = _decompose(mesh, hull, params)
         _write_cache(cache_path, hulls)
     return hulls
 
 
-def _is_nearly_convex(mesh: trimesh.Trimesh, convex_ratio: float) -> bool:
+def convex_hull(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
+    """The convex hull of ``mesh``; ``MeshLoadError`` if it encloses no volume."""
+    try:
+        hull = _hull_of(np.asarray(mesh.vertices))
+    except (QhullError, ValueError, IndexError) as exc:  # flat, or fewer than 4 points
+        first_line = (str(exc).strip().splitlines() or [""])[0][:200]
+        raise MeshLoadError(
+            f"the collision mesh ({len(mesh.vertices)} vertices) encloses no volume: "
+            f"{type(exc).__name__}: {first_line}"
+        ) from exc
+    if not float(hull.volume) > _MIN_SOLID_VOLUME_M3:
+        raise MeshLoadError(
+            f"the collision mesh ({len(mesh.vertices)} vertices) encloses no volume: its "
+            f"convex hull holds {float(hull.volume):.3g} m^3; give a solid collision_mesh"
+        )
+    return hull
+
+
+def _hull_of(points: np.ndarray) -> trimesh.Trimesh:
+    # trimesh passes qhull's error on, or fails later on an empty or flat result.
+    hull = trimesh.convex.convex_hull(points)
+    if len(hull.faces) < 4:
+        raise ValueError(f"a degenerate hull of {len(hull.faces)} faces")
+    return hull
+
+
+def _is_nearly_convex(mesh: trimesh.Trimesh, hull: trimesh.Trimesh, convex_ratio: float) -> bool:
     # Volume is only meaningful for a closed surface; open or self-overlapping ones decompose.
     if not mesh.is_watertight:
         return False
-    hull_volume = float(mesh.convex_hull.volume)
-    return hull_volume > 0.0 and float(mesh.volume) / hull_volume >= convex_ratio
+    return float(mesh.volume) / float(hull.volume) >= convex_ratio
 
 
 def _cache_key(mesh: trimesh.Trimesh, params: HullParams) -> str:
@@ -157,7 +217,9 @@ def _cache_key(mesh: trimesh.Trimesh, params: HullParams) -> str:
     return digest.hexdigest()[:32]
 
 
-def _decompose(mesh: trimesh.Trimesh, params: HullParams) -> list[trimesh.Trimesh]:
+def _decompose(
+    mesh: trimesh.Trimesh, hull: trimesh.Trimesh, params: HullParams
+) -> list[trimesh.Trimesh]:
     import coacd  # deferred: importing it is slow and most scenes use convex parts only
 
     coacd.set_log_level("error")
@@ -178,19 +240,25 @@ def _decompose(mesh: trimesh.Trimesh, params: HullParams) -> list[trimesh.Trimes
             RuntimeWarning,
             stacklevel=3,
         )
-        return [mesh.convex_hull]
+        return [hull]
     # CoACD remeshes on a voxel grid, which dilates thin shapes by up to a voxel; clamping
     # to the input's bounds keeps the hulls from reaching past it (e.g. below its base).
     lo, hi = mesh.bounds
-    hulls = [trimesh.convex.convex_hull(np.clip(np.asarray(v), lo, hi)) for v, _ in parts]
-    hulls = [h for h in hulls if h.volume > _MIN_HULL_VOLUME_M3]
+    hulls = []
+    for vertices, _ in parts:
+        try:
+            piece = _hull_of(np.clip(np.asarray(vertices), lo, hi))
+        except (QhullError, ValueError, IndexError):  # a flat piece: it holds no volume
+            continue
+        if piece.volume > _MIN_HULL_VOLUME_M3:
+            hulls.append(piece)
     if not hulls:
         warnings.warn(
             "CoACD returned no usable hull; using the single convex hull",
             RuntimeWarning,
             stacklevel=3,
         )
-        return [mesh.convex_hull]
+        return [hull]
     return hulls
 
 

@@ -16,6 +16,7 @@ import mujoco
 import numpy as np
 import trimesh
 
+from demobridge_env.errors import InvalidSceneError, MeshLoadError
 from demobridge_env.pose import Pose
 from demobridge_env.scene.meshes import HullParams, collision_hulls, load_mesh
 from demobridge_env.scene.spec import ObjectSpec, PartSpec
@@ -91,6 +92,10 @@ def add_object(
             _set_contact(geom, obj)
             colliders.append(_Collider(geom, primitive_volume(part.kind, part.size)))
     total = sum(c.volume_m3 for c in colliders)
+    if not 0.0 < total < np.inf:  # the loader's size bounds keep this from happening
+        raise InvalidSceneError(
+            obj.name, [f"object {obj.name!r}: its collision geometry has volume {total:g} m^3"]
+        )
     for collider in colliders:
         collider.geom.mass = obj.mass_kg * collider.volume_m3 / total
     return body
@@ -152,7 +157,11 @@ def _add_hulls(
     source = part.collision_mesh if part.collision_mesh is not None else part.mesh
     if source is None:
         raise ValueError(f"{prefix}: a mesh part needs a mesh file")
-    hulls = collision_hulls(load_mesh(source, part.scale), hull_params, hull_cache_dir)
+    mesh = load_mesh(source, part.scale)
+    try:
+        hulls = collision_hulls(mesh, hull_params, hull_cache_dir)
+    except MeshLoadError as exc:  # name the file: collision_hulls only sees the geometry
+        raise MeshLoadError(f"{source} (scale {part.scale}): {exc}") from exc
     T_object_part: Pose = part.T_object_part
     colliders = []
     for k, hull in enumerate(hulls):

@@ -1,0 +1,4 @@
+format_version: 1
+name: regression
+cameras:
+  - {name: cam, pose: {position: [1, 0, 1], quat_wxyz: [1, 0, 0, 0]}, width: 30000, height: 30000}

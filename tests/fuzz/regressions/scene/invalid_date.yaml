@@ -1,0 +1,3 @@
+format_version: 1
+name: regression
+table: {height_m: 2001-02-30}

@@ -1,0 +1,4 @@
+format_version: 1
+name: regression
+objects:
+  - {name: thing, shape: {type: mesh, mesh: meshes/one_triangle.obj, scale: 0.05}, pose: {position: [0.5, 0, 0.05]}, mass_kg: 0.1}

@@ -1,0 +1,4 @@
+format_version: 1
+name: regression
+? [a]
+: 1
