@@ -75,6 +75,7 @@ def _cmd_retarget(args: argparse.Namespace) -> int:
         result, files = run_retarget_scene(
             Path(args.scene), Path(args.demo), Path(args.out), seed=args.seed,
             place_robot=args.place_robot, video=not args.no_video, timeout_s=args.timeout,
+            confine_paths=args.confine_paths,
         )  # fmt: skip
     else:
         from demobridge.retarget_run import run_retarget
@@ -274,6 +275,11 @@ def build_parser() -> argparse.ArgumentParser:
         "edge for the demonstrated paths, unless the spec places the robot",
     )
     ret.add_argument("--json", action="store_true", help="print the result as JSON on stdout")
+    ret.add_argument(
+        "--confine-paths",
+        action="store_true",
+        help="refuse mesh paths outside the scene file's folder (for scenes you did not write)",
+    )
     ret.add_argument("--no-video", action="store_true", help="skip rollout.mp4")
     ret.add_argument(
         "--timeout", type=A.seconds, default=None,

@@ -16,8 +16,6 @@ import shutil
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from demobridge.retarget_run import RunFiles, _atomic_write, retarget_in, write_run
 from demobridge_env.demo import Demo
 from demobridge_env.demo_io import load_demo
@@ -25,6 +23,7 @@ from demobridge_env.errors import DemoBridgeError
 from demobridge_env.pose import Pose
 from demobridge_env.scene.loader import load_scene, save_scene
 from demobridge_env.scene.spec import SceneSpec
+from demobridge_env.yaml_safe import read_yaml
 from retarget.coordinator.coordinator import RetargetResult
 from retarget.placement import auto_base
 from tasks.demo_goal import DemoGoal, with_robot_base
@@ -36,8 +35,8 @@ PLACE_ROBOT_CHOICES = ("scene", "auto")
 def scene_places_robot(path: Path) -> bool:
     """Whether the scene file itself says where the robot's base is (``robot.base``)."""
     try:
-        raw = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except (OSError, yaml.YAMLError):
+        raw = read_yaml(path, "max_scene_file_bytes", "scene spec", DemoBridgeError)
+    except DemoBridgeError:
         return False  # load_scene reports the problem
     robot = raw.get("robot") if isinstance(raw, dict) else None
     return isinstance(robot, dict) and "base" in robot
@@ -51,7 +50,7 @@ def _pose_dict(pose: Pose) -> dict[str, list[float]]:
 
 
 def prepare_scene(
-    scene_path: Path, demo: Demo, place_robot: str
+    scene_path: Path, demo: Demo, place_robot: str, confine_paths: bool = False
 ) -> tuple[SceneSpec, DemoGoal, dict[str, Any]]:
     """The scene (robot placed), its demo goal (checks the demo against the scene) and a
     record of how the robot was placed."""
@@ -59,7 +58,7 @@ def prepare_scene(
         raise DemoBridgeError(
             f"unknown --place-robot {place_robot!r}; valid: {', '.join(PLACE_ROBOT_CHOICES)}"
         )
-    spec = load_scene(scene_path)
+    spec = load_scene(scene_path, allow_outside_paths=not confine_paths)
     goal = DemoGoal.from_demo(spec, demo)
     placed = scene_places_robot(scene_path)
     if place_robot == "auto" and not placed:
@@ -79,9 +78,10 @@ def run_retarget_scene(
     place_robot: str = "scene",
     video: bool = True,
     timeout_s: float | None = None,
+    confine_paths: bool = False,
 ) -> tuple[RetargetResult, RunFiles]:
     demo = load_demo(demo_path)
-    spec, _, placement = prepare_scene(scene_path, demo, place_robot)
+    spec, _, placement = prepare_scene(scene_path, demo, place_robot, confine_paths)
     run_dir.mkdir(parents=True, exist_ok=True)
     scene_copy, demo_copy = run_dir / "scene.yaml", run_dir / "demo.npz"
     _atomic_write(scene_copy, lambda tmp: save_scene(spec, tmp))

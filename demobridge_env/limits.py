@@ -32,7 +32,7 @@ class Limits:
     max_yaml_aliases: int = 1000  # alias (*ref) uses in one YAML file
     max_nesting_depth: int = 64  # nested mappings / lists in a YAML or JSON document
     max_frames: int = 100_000  # frames of one demo (about 55 min at 30 fps)
-    max_objects: int = 64  # objects in one scene
+    max_objects: int = 256  # objects (and cameras) in one scene; the planner benchmark uses 121
     max_parts: int = 256  # parts of one object
     max_mesh_vertices: int = 2_000_000
     max_camera_pixels: int = 4096 * 4096  # width x height of one camera

@@ -138,3 +138,27 @@ def test_ctrl_c_is_one_line_and_exit_130(tmp_path):
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130
     assert "Traceback" not in err and "demobridge: interrupted" in err
+
+
+def test_confine_paths_refuses_a_mesh_outside_the_scene_folder(tmp_path, capsys):
+    import trimesh
+
+    from demobridge_env.demo_io import save_demo
+    from tasks.synthetic.demos import noisy_synthetic_demo
+
+    (tmp_path / "elsewhere").mkdir()
+    (tmp_path / "scene").mkdir()
+    trimesh.creation.box(extents=(0.05, 0.05, 0.05)).export(tmp_path / "elsewhere" / "box.obj")
+    scene = tmp_path / "scene" / "scene.yaml"
+    scene.write_text(
+        "format_version: 1\nname: outside\nobjects:\n"
+        "  - {name: mug, shape: {type: mesh, mesh: ../elsewhere/box.obj}, mass_kg: 0.2,\n"
+        "     pose: {position: [0.5, 0.0, 0.025]}}\n"
+    )
+    save_demo(noisy_synthetic_demo("mug_on_plate", 0)[0], tmp_path / "demo.npz")
+    run = tmp_path / "run"
+    code = _exit_code(["retarget", "--scene", str(scene), "--demo", str(tmp_path / "demo.npz"),
+                       "--out", str(run), "--confine-paths"])  # fmt: skip
+    err = capsys.readouterr().err
+    assert code == 2 and "outside the scene's folder" in err
+    assert not run.exists()
