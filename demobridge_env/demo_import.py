@@ -26,13 +26,16 @@ frame a 4x4 homogeneous ``T_camera_object``:
 Frame ``i`` is at ``t = i / fps``. The demo has ``T = 1 +`` the largest frame index in any
 file; a frame that a file does not list is invalid in that track. Every problem in the inputs
 is reported at once, in one ``InvalidDemoError`` whose lines name the file and the entry.
+
+The track files are untrusted input and read within the limits of ``demobridge_env.limits``:
+regular files of at most ``max_demo_file_bytes``, JSON nested at most ``max_nesting_depth``
+deep, frame indices below ``max_frames``, ``.npz`` files through ``demobridge_env.npz_safe``,
+every number finite and within 1e4 (metres for positions).
 """
 
 from __future__ import annotations
 
 import json
-import zipfile
-import zlib
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -42,8 +45,18 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from demobridge_env.demo import NUM_HAND_KEYPOINTS, Demo
-from demobridge_env.demo_io import IDENTITY_POSE7, validate_demo
+from demobridge_env.demo_io import IDENTITY_POSE7, MAX_ABS_POSITION_M, MAX_FPS, validate_demo
 from demobridge_env.errors import InvalidDemoError
+from demobridge_env.limits import limits
+from demobridge_env.npz_safe import (
+    capped,
+    limit_error,
+    load_json,
+    open_input,
+    read_npz,
+    short_repr,
+    shorten,
+)
 from demobridge_env.pose import Pose
 from demobridge_env.scene.fields import NAME_PATTERN
 
@@ -66,19 +79,31 @@ def load_hamer_foundationpose(
     hand_path = Path(hand_path)
     source = str(hand_path)
     problems: list[str] = []
-    if isinstance(fps, bool) or not isinstance(fps, int | float) or not fps > 0:
-        problems.append(f"{source}: fps: must be a number > 0, got {fps!r}")
+    if isinstance(fps, bool) or not isinstance(fps, int | float) or not 0 < fps <= MAX_FPS:
+        problems.append(
+            f"{source}: fps: must be a number in (0, {MAX_FPS:g}], got {short_repr(fps)}"
+        )
+    if (
+        not isinstance(T_world_camera, Pose)
+        or np.abs(T_world_camera.position).max() > MAX_ABS_POSITION_M
+    ):
+        problems.append(
+            f"{source}: T_world_camera: must be a Pose within {MAX_ABS_POSITION_M:g} m of the "
+            f"origin, got {short_repr(T_world_camera)}"
+        )
     listed: set[int] = set()  # every frame index that any file lists, tracked or not
     hand = _read_hand(hand_path, problems, listed)
     objects: dict[str, dict[int, NDArray[np.float64]]] = {}
     for name, path in object_paths.items():
         if not NAME_PATTERN.fullmatch(name):
-            problems.append(f"{path}: object name must be letters, digits, _ . or -, got {name!r}")
+            problems.append(
+                f"{path}: object name must be letters, digits, _ . or -, got {short_repr(name)}"
+            )
         objects[name] = _read_object(Path(path), problems, listed)
     if not problems and not listed:
         problems.append(f"{source}: no frames in any track")
     if problems:
-        raise InvalidDemoError(source, problems)
+        raise InvalidDemoError(source, capped(source, problems))
 
     num_frames = max(listed) + 1
     hand_valid = np.zeros(num_frames, dtype=bool)
@@ -96,9 +121,11 @@ def load_hamer_foundationpose(
     for name, track in objects.items():
         object_poses[name], object_valid[name] = _world_poses(track, num_frames, T_world_camera)
         if not track:
-            problems.append(f"{object_paths[name]}: no valid pose: {name!r} is never tracked")
+            problems.append(
+                f"{object_paths[name]}: no valid pose: {short_repr(name)} is never tracked"
+            )
     if problems:
-        raise InvalidDemoError(source, problems)
+        raise InvalidDemoError(source, capped(source, problems))
     demo = Demo(
         t=np.arange(num_frames) / float(fps),
         hand_keypoints=keypoints,
@@ -179,13 +206,19 @@ def _world_poses(
 def _read_json(path: Path, problems: list[str]) -> tuple[bool, Any]:
     """``(True, data)``, or ``(False, None)`` after reporting why the file cannot be read."""
     try:
-        return True, json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        problems.append(f"{path}: no such file")
-    except (OSError, UnicodeDecodeError) as exc:
-        problems.append(f"{path}: cannot read the file: {exc}")
+        with open_input(path, str(path), "track file") as f:
+            text = f.read().decode("utf-8")
+        return True, load_json(text, str(path), "track")
+    except InvalidDemoError as exc:  # missing, a folder, a device
+        problems.extend(exc.problems)
+    except UnicodeDecodeError as exc:
+        problems.append(f"{path}: cannot read the file: not UTF-8 text ({exc.reason})")
+    except OSError as exc:
+        problems.append(f"{path}: cannot read the file: {shorten(str(exc))}")
     except json.JSONDecodeError as exc:
         problems.append(f"{path}:{exc.lineno}:{exc.colno}: invalid JSON: {exc.msg}")
+    except (ValueError, RecursionError) as exc:  # a huge or non-finite number
+        problems.append(f"{path}: invalid JSON: {shorten(str(exc))}")
     return False, None
 
 
@@ -208,10 +241,14 @@ def _entries(
             continue
         unknown = [k for k in entry if k not in keys]
         if unknown:
-            problems.append(f"{where}: unknown key(s) {unknown}; valid keys: {', '.join(keys)}")
+            problems.append(
+                f"{where}: unknown key(s) {short_repr(unknown)}; valid keys: {', '.join(keys)}"
+            )
         frame = entry.get("frame")
         if isinstance(frame, bool) or not isinstance(frame, int) or frame < 0:
-            problems.append(f"{where}.frame: must be an integer >= 0, got {frame!r}")
+            problems.append(f"{where}.frame: must be an integer >= 0, got {short_repr(frame)}")
+        elif frame >= limits().max_frames:
+            raise limit_error(f"{where}.frame", "the frame index", frame, "max_frames")
         elif frame in seen:
             problems.append(f"{where}.frame: frame {frame} is listed twice")
         elif not unknown:
@@ -224,13 +261,20 @@ def _entries(
 def _numbers(raw: Any, shape: tuple[int, ...], where: str, problems: list[str]) -> Any:
     try:
         arr = np.asarray(raw, dtype=np.float64)
+    except OverflowError:
+        problems.append(f"{where}: values beyond {MAX_ABS_POSITION_M:g} (metres for positions)")
+        return None
     except (ValueError, TypeError):
         arr = None
     if arr is None or arr.shape != shape:
-        problems.append(f"{where}: expected an array of shape {shape} of numbers, got {raw!r}")
+        got = short_repr(raw)
+        problems.append(f"{where}: expected an array of shape {shape} of numbers, got {got}")
         return None
     if not np.isfinite(arr).all():
         problems.append(f"{where}: non-finite values; mark a missing frame with null instead")
+        return None
+    if np.abs(arr).max(initial=0.0) > MAX_ABS_POSITION_M:
+        problems.append(f"{where}: values beyond {MAX_ABS_POSITION_M:g} (metres for positions)")
         return None
     return arr
 
@@ -280,14 +324,19 @@ def _read_object(
 def _read_object_npz(
     path: Path, problems: list[str], listed: set[int]
 ) -> dict[int, NDArray[np.float64]]:
+    unreadable: list[str] = []
     try:
-        with np.load(path, allow_pickle=False) as archive:
-            arrays = {key: archive[key] for key in archive.files}
-    except FileNotFoundError:
-        problems.append(f"{path}: no such file")
+        arrays = read_npz(
+            path,
+            str(path),
+            lambda key, msg: unreadable.append(f"{path}: {key}: {msg}"),
+            what="object track",
+        )
+    except InvalidDemoError as exc:  # missing, or not an .npz at all
+        problems.extend(exc.problems)
         return {}
-    except (OSError, ValueError, EOFError, AttributeError, zipfile.BadZipFile, zlib.error) as exc:
-        problems.append(f"{path}: not a valid .npz object track: {exc}")
+    if unreadable:
+        problems.extend(unreadable)
         return {}
     unknown = sorted(set(arrays) - {"poses", "valid"})
     if unknown:
@@ -322,14 +371,19 @@ def _rigid(
     R = mats[:, :3, :3]
     finite = np.all(np.isfinite(mats), axis=(1, 2)).astype(bool)
     safe = np.where(finite[:, None, None], R, np.eye(3))
-    orthonormal = np.abs(np.swapaxes(safe, 1, 2) @ safe - np.eye(3)).max(axis=(1, 2)) <= _RIGID_TOL
+    with np.errstate(over="ignore", invalid="ignore"):  # huge entries: not orthonormal
+        error = np.abs(np.swapaxes(safe, 1, 2) @ safe - np.eye(3)).max(axis=(1, 2))
+        rigid = (error <= _RIGID_TOL) & (np.linalg.det(safe) > 0)
     bottom = np.abs(np.where(finite[:, None], mats[:, 3], 0.0) - [0, 0, 0, 1]).max(axis=1)
-    bad = ~(finite & orthonormal & (np.linalg.det(safe) > 0) & (bottom <= _RIGID_TOL))
+    reach = np.abs(np.where(finite[:, None], mats[:, :3, 3], 0.0)).max(axis=1)
+    rigid &= bottom <= _RIGID_TOL
+    bad = ~(finite & rigid & (reach <= MAX_ABS_POSITION_M))
     if bad.any():
         index = np.arange(len(mats)) if frames is None else np.asarray(frames)
         first = ", ".join(str(int(f)) for f in index[bad][:5])
         problems.append(
             f"{where}: {int(bad.sum())} pose(s) not a finite rigid transform (rotation "
-            f"orthonormal with det +1, last row 0 0 0 1), first frame(s) {first}"
+            f"orthonormal with det +1, last row 0 0 0 1, translation within "
+            f"{MAX_ABS_POSITION_M:g} m), first frame(s) {first}"
         )
     return not bad.any()

@@ -31,6 +31,15 @@ Every problem is reported at once, in one ``InvalidDemoError`` whose lines name 
 the array or header key, e.g. ``demo.npz: hand_keypoints: non-finite values in 3 valid
 frame(s), first 10, 11, 12``. ``save_demo`` writes to a temporary file in the same folder and
 renames it over the target, so an interrupted save never leaves a half-written demo.
+
+A demo file is untrusted input. ``load_demo`` reads it with ``demobridge_env.npz_safe``: a
+regular file within ``max_demo_file_bytes``, members checked against their ``.npy`` headers
+(plain bool/int/float arrays, never pickles) and ``max_demo_array_bytes`` / ``max_frames``
+before anything is allocated (``ResourceLimitError`` past a limit), the header JSON nested at
+most ``max_nesting_depth`` deep. Numbers must be sane: ``fps`` in (0, 10000], ``t`` at least
+1e-4 s between frames and spanning at most ``max_frames`` / 10 s, positions (camera, keypoints,
+poses) within 1e4 m of the origin. Messages show values cut to ``max_value_chars`` and at most
+``max_problems_listed`` problems.
 """
 
 from __future__ import annotations
@@ -38,8 +47,6 @@ from __future__ import annotations
 import json
 import os
 import tempfile
-import zipfile
-import zlib
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -50,6 +57,16 @@ from numpy.typing import NDArray
 
 from demobridge_env.demo import DEMO_FORMAT_VERSION, HAND_KEYPOINT_NAMES, NUM_HAND_KEYPOINTS, Demo
 from demobridge_env.errors import InvalidDemoError
+from demobridge_env.limits import limits
+from demobridge_env.npz_safe import (
+    capped,
+    fatal,
+    limit_error,
+    load_json,
+    read_npz,
+    short_repr,
+    shorten,
+)
 from demobridge_env.pose import QUAT_UNIT_TOL, Pose
 from demobridge_env.scene.fields import NAME_PATTERN
 
@@ -58,6 +75,10 @@ UNITS = {"length": "m", "time": "s", "quaternion": "wxyz"}
 KEYPOINT_ORDER = "mediapipe_hand_21"
 FRAME = "world"
 IDENTITY_POSE7 = np.array([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
+MAX_FPS = 10_000.0
+MIN_FRAME_STEP_S = 1.0 / MAX_FPS
+MAX_ABS_POSITION_M = 1e4  # every position, camera included, is this close to the origin
+SLOWEST_FPS_FOR_SPAN = 10.0  # t may span max_frames / 10 s
 
 _HEADER_KEYS = (
     "format_version",
@@ -73,7 +94,6 @@ _HEADER_KEYS = (
 _TRACK_KEYS = ("t", "hand_keypoints", "wrist_pose", "hand_valid")
 _OBJECT_PREFIXES = ("object_pose/", "object_valid/")
 _MAX_LISTED_FRAMES = 5
-_READ_ERRORS = (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error)
 
 
 class _Problems:
@@ -86,16 +106,21 @@ class _Problems:
 
     def add(self, key: str, message: str) -> None:
         self.keys.add(key)
-        self.lines.append(f"{self.source}: {key}: {message}")
+        plain = key.isprintable() and 0 < len(key) <= limits().max_value_chars
+        shown = key if plain else short_repr(key)  # no terminal escapes from a file's names
+        self.lines.append(f"{self.source}: {shown}: {message}")
 
     def missing(self, key: str, message: str = "missing") -> None:
         """Report a missing key, unless it is absent because it could not be read."""
         if key not in self.keys:
             self.add(key, message)
 
+    def listed(self) -> list[str]:
+        return capped(self.source, self.lines)
+
     def raise_if_any(self) -> None:
         if self.lines:
-            raise InvalidDemoError(self.source, self.lines)
+            raise InvalidDemoError(self.source, self.listed())
 
 
 @dataclass(frozen=True)
@@ -133,7 +158,8 @@ def save_demo(demo: Demo, path: str | Path) -> None:
     arrays["header"] = np.array(json.dumps(demo_header(demo), allow_nan=False))
     path.parent.mkdir(parents=True, exist_ok=True)
     mode = (os.stat(path).st_mode & 0o777) if path.exists() else 0o644
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    # A short prefix: the temp name must not be longer than the target's.
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name[:32]}.", suffix=".tmp")
     try:
         with os.fdopen(fd, "wb") as f:
             np.savez(f, allow_pickle=False, **arrays)
@@ -150,14 +176,14 @@ def load_demo(path: str | Path) -> Demo:
     """Read and validate a demo file; raises ``InvalidDemoError`` listing every problem."""
     path = Path(path)
     p = _Problems(str(path))
-    arrays = _read_npz(path, p)
+    arrays = read_npz(path, p.source, p.add)
     header = _check_header(p, arrays)
     names = header.objects if header.objects is not None else _object_names_in(arrays)
     _check_array_names(p, arrays, names, header.objects is not None)
     _check_tracks(p, arrays, names)
     p.raise_if_any()
     if header.camera_pose is None or header.source is None or header.fps is None:
-        raise InvalidDemoError(p.source, [f"{p.source}: header: unreadable"])  # checked above
+        raise fatal(p.source, "header: unreadable")  # reported above
     filled = _fill_gaps(arrays, names)
     return Demo(
         t=filled["t"],
@@ -176,19 +202,30 @@ def demo_problems(demo: Demo, source: str | None = None) -> list[str]:
     """Every problem with an in-memory ``demo`` (empty when it is valid)."""
     p = _Problems(demo.source if source is None else source)
     names = list(demo.object_poses)
+    if len(names) > limits().max_objects:
+        limit = limits().max_objects
+        p.add("object_poses", f"{len(names)} objects, over the limit of {limit} (max_objects)")
     for name in names:
         if not isinstance(name, str) or not NAME_PATTERN.fullmatch(name):
-            p.add("object_poses", f"object names are letters, digits, _ . or -, got {name!r}")
+            p.add(
+                "object_poses",
+                f"object names are letters, digits, _ . or -, got {short_repr(name)}",
+            )
     for name in demo.object_valid:
         if name not in demo.object_poses:
-            p.add(f"object_valid/{name}", f"object {name!r} has a validity mask but no poses")
+            p.add(
+                f"object_valid/{name}",
+                f"object {short_repr(name)} has a validity mask but no poses",
+            )
     _check_fps(p, "fps", demo.fps)
     if not isinstance(demo.T_world_camera, Pose):
         p.add("T_world_camera", f"must be a Pose, got {type(demo.T_world_camera).__name__}")
-    if not isinstance(demo.source, str):
-        p.add("source", f"must be a string, got {demo.source!r}")
+    elif np.abs(demo.T_world_camera.position).max() > MAX_ABS_POSITION_M:
+        p.add("T_world_camera", f"position beyond {MAX_ABS_POSITION_M:g} m of the origin")
+    if not (isinstance(demo.source, str) and _is_plain_text(demo.source)):
+        p.add("source", f"must be a string of printable text, got {short_repr(demo.source)}")
     _check_tracks(p, _demo_arrays(demo), names)
-    return p.lines
+    return p.listed()
 
 
 def validate_demo(demo: Demo, source: str | None = None) -> None:
@@ -203,7 +240,7 @@ def check_objects(demo: Demo, scene_object_names: Iterable[str]) -> None:
     scene = list(scene_object_names)
     listed = ", ".join(scene) if scene else "(none)"
     problems = [
-        f"{demo.source}: object_pose/{name}: object {name!r} is not in the scene; "
+        f"{demo.source}: object_pose/{name}: object {short_repr(name)} is not in the scene; "
         f"scene objects: {listed}"
         for name in demo.object_poses
         if name not in scene
@@ -241,30 +278,6 @@ def _fill_gaps(arrays: Mapping[str, NDArray[Any]], names: Sequence[str]) -> dict
     return out
 
 
-def _read_npz(path: Path, p: _Problems) -> dict[str, NDArray[Any]]:
-    """Every array in the archive; raises at once if the file is missing or not an ``.npz``."""
-    if not path.is_file():
-        what = "is a folder, not a file" if path.is_dir() else "no such file"
-        raise InvalidDemoError(p.source, [f"{p.source}: {what}"])
-    try:
-        archive = np.load(path, allow_pickle=False)
-    except _READ_ERRORS as exc:
-        raise InvalidDemoError(
-            p.source, [f"{p.source}: not a valid .npz demo file: {exc}"]
-        ) from exc
-    if not isinstance(archive, np.lib.npyio.NpzFile):
-        kind = "a single .npy array" if isinstance(archive, np.ndarray) else type(archive).__name__
-        raise InvalidDemoError(p.source, [f"{p.source}: not an .npz archive but {kind}"])
-    arrays: dict[str, NDArray[Any]] = {}
-    with archive:
-        for key in archive.files:
-            try:
-                arrays[key] = archive[key]
-            except _READ_ERRORS as exc:
-                p.add(key, f"cannot read the array (corrupt or pickled data): {exc}")
-    return arrays
-
-
 def _check_header(p: _Problems, arrays: Mapping[str, NDArray[Any]]) -> _Header:
     raw = arrays.get("header")
     if raw is None:
@@ -274,9 +287,9 @@ def _check_header(p: _Problems, arrays: Mapping[str, NDArray[Any]]) -> _Header:
         p.add("header", f"expected a 0-d string array, got {_describe(raw)}")
         return _Header()
     try:
-        data = json.loads(str(raw[()]))
-    except json.JSONDecodeError as exc:
-        p.add("header", f"not valid JSON: {exc}")
+        data = load_json(str(raw[()]), p.source, "header")
+    except (ValueError, RecursionError) as exc:  # JSONDecodeError is a ValueError
+        p.add("header", f"not valid JSON: {shorten(str(exc))}")
         return _Header()
     if not isinstance(data, dict):
         p.add("header", f"expected a JSON object, got {type(data).__name__}")
@@ -293,19 +306,23 @@ def _check_header(p: _Problems, arrays: Mapping[str, NDArray[Any]]) -> _Header:
     if "format_version" in data and (
         type(version) is not int or version not in SUPPORTED_FORMAT_VERSIONS
     ):
-        p.add("header.format_version", f"unsupported version {version!r}; supported: {supported}")
+        p.add(
+            "header.format_version",
+            f"unsupported version {short_repr(version)}; supported: {supported}",
+        )
     for key, expected in (("units", UNITS), ("keypoint_order", KEYPOINT_ORDER), ("frame", FRAME)):
         if key in data and data[key] != expected:
-            p.add(f"header.{key}", f"must be {expected!r}, got {data[key]!r}")
+            p.add(f"header.{key}", f"must be {short_repr(expected)}, got {short_repr(data[key])}")
     if "keypoint_names" in data and data["keypoint_names"] != list(HAND_KEYPOINT_NAMES):
         p.add(
             "header.keypoint_names",
             f"must be the {NUM_HAND_KEYPOINTS} MediaPipe names "
-            f"{', '.join(HAND_KEYPOINT_NAMES)}; got {data['keypoint_names']!r}",
+            f"{', '.join(HAND_KEYPOINT_NAMES)}; got {short_repr(data['keypoint_names'])}",
         )
     source = data.get("source")
-    if "source" in data and not isinstance(source, str):
-        p.add("header.source", f"must be a string, got {source!r}")
+    if "source" in data and not (isinstance(source, str) and _is_plain_text(source)):
+        p.add("header.source", f"must be a string of printable text, got {short_repr(source)}")
+        source = None
     fps = _check_fps(p, "header.fps", data["fps"]) if "fps" in data else None
     return _Header(
         objects=_header_objects(p, data["objects"]) if "objects" in data else None,
@@ -319,31 +336,64 @@ def _header_pose(p: _Problems, raw: Any) -> Pose | None:
     if not isinstance(raw, dict) or set(raw) != {"position", "quat_wxyz"}:
         p.add(
             "header.camera_pose",
-            f"expected {{position: [x, y, z], quat_wxyz: [w, x, y, z]}}, got {raw!r}",
+            f"expected {{position: [x, y, z], quat_wxyz: [w, x, y, z]}}, got {short_repr(raw)}",
         )
         return None
+    position = _numbers(p, "header.camera_pose.position", raw["position"], 3, MAX_ABS_POSITION_M)
+    quat = _numbers(p, "header.camera_pose.quat_wxyz", raw["quat_wxyz"], 4, 2.0)
+    if position is None or quat is None:
+        return None
     try:
-        return Pose(
-            np.asarray(raw["position"], dtype=float), np.asarray(raw["quat_wxyz"], dtype=float)
-        )
-    except (ValueError, TypeError) as exc:
+        return Pose(position, quat)
+    except ValueError as exc:
         p.add("header.camera_pose", str(exc))
         return None
 
 
+def _numbers(
+    p: _Problems, key: str, raw: Any, size: int, max_abs: float
+) -> NDArray[np.float64] | None:
+    """``size`` JSON numbers, each within ``max_abs``, as floats; reports anything else."""
+    if not isinstance(raw, list) or len(raw) != size or not all(_is_number(v) for v in raw):
+        p.add(key, f"expected a list of {size} numbers, got {short_repr(raw)}")
+        return None
+    if not all(abs(v) <= max_abs for v in raw):  # exact for ints of any size
+        p.add(key, f"every value must be within +-{max_abs:g}, got {short_repr(raw)}")
+        return None
+    return np.array([float(v) for v in raw])
+
+
+def _is_plain_text(text: str) -> bool:
+    """Printable and encodable (no lone surrogates), so it can be shown and written back."""
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError:
+        return False
+    return text.isprintable()
+
+
+def _is_number(value: Any) -> bool:
+    return not isinstance(value, bool) and isinstance(value, int | float)
+
+
 def _header_objects(p: _Problems, raw: Any) -> tuple[str, ...] | None:
     if not isinstance(raw, list):
-        p.add("header.objects", f"expected a list of object names, got {raw!r}")
+        p.add("header.objects", f"expected a list of object names, got {short_repr(raw)}")
         return None
-    names = tuple(n for n in raw if isinstance(n, str) and NAME_PATTERN.fullmatch(n))
+    if len(raw) > limits().max_objects:
+        raise limit_error(p.source, "header.objects: the object count", len(raw), "max_objects")
+    names: dict[str, None] = {}
     for i, name in enumerate(raw):
-        if name not in names:
+        if not (isinstance(name, str) and NAME_PATTERN.fullmatch(name)):
             p.add(
-                f"header.objects[{i}]", f"must be a name of letters, digits, _ . or -, got {name!r}"
+                f"header.objects[{i}]",
+                f"must be a name of letters, digits, _ . or -, got {short_repr(name)}",
             )
-        elif raw.index(name) != i:
-            p.add(f"header.objects[{i}]", f"duplicate object name {name!r}")
-    return tuple(dict.fromkeys(names))
+        elif name in names:
+            p.add(f"header.objects[{i}]", f"duplicate object name {short_repr(name)}")
+        else:
+            names[name] = None
+    return tuple(names)
 
 
 def _object_names_in(arrays: Mapping[str, NDArray[Any]]) -> tuple[str, ...]:
@@ -356,24 +406,31 @@ def _check_array_names(
 ) -> None:
     expected = {"header", *_TRACK_KEYS}
     expected.update(f"{prefix}{n}" for prefix in _OBJECT_PREFIXES for n in names)
-    listed = ", ".join(names) if names else "(none)"
+    listed = shorten(", ".join(names)) if names else "(none)"
     for key in arrays:
         if key in expected:
             continue
         if key.startswith(_OBJECT_PREFIXES) and names_known:
             name = key.split("/", 1)[1]
-            p.add(key, f"object {name!r} is not listed in header.objects (listed: {listed})")
+            p.add(
+                key, f"object {short_repr(name)} is not listed in header.objects (listed: {listed})"
+            )
         else:
             valid = ", ".join(("header", *_TRACK_KEYS, "object_pose/<name>", "object_valid/<name>"))
             p.add(key, f"unknown array; valid arrays: {valid}")
 
 
 def _check_fps(p: _Problems, key: str, fps: Any) -> float | None:
-    if isinstance(fps, bool) or not isinstance(fps, int | float | np.number):
-        p.add(key, f"must be a number, got {fps!r}")
+    if isinstance(fps, bool | np.bool_) or not isinstance(
+        fps, int | float | np.integer | np.floating
+    ):
+        p.add(key, f"must be a number, got {short_repr(fps)}")
         return None
-    if not np.isfinite(fps) or fps <= 0:
-        p.add(key, f"must be > 0, got {fps!r}")
+    if not fps > 0:  # NaN too
+        p.add(key, f"must be > 0, got {short_repr(fps)}")
+        return None
+    if not fps <= MAX_FPS:  # exact for ints of any size, before float() could overflow
+        p.add(key, f"must be at most {MAX_FPS:g} frames per second, got {short_repr(fps)}")
         return None
     return float(fps)
 
@@ -393,7 +450,10 @@ def _check_tracks(p: _Problems, arrays: Mapping[str, NDArray[Any]], names: Seque
         pose = _track(p, arrays, f"object_pose/{name}", (7,), num_frames)
         _check_valid_frames(p, f"object_pose/{name}", pose, valid, is_pose=True)
         if valid is not None and not valid.any():
-            p.add(f"object_valid/{name}", f"no valid frame: object {name!r} is never tracked")
+            p.add(
+                f"object_valid/{name}",
+                f"no valid frame: object {short_repr(name)} is never tracked",
+            )
 
 
 def _check_time(p: _Problems, t: NDArray[Any] | None) -> int | None:
@@ -404,13 +464,33 @@ def _check_time(p: _Problems, t: NDArray[Any] | None) -> int | None:
     if t.dtype.kind not in "fiu" or t.ndim != 1:
         p.add("t", f"expected shape (T,) of real numbers, got {_describe(t)}")
         return None
+    max_frames = limits().max_frames
     if len(t) < 2:
         p.add("t", f"a demo needs at least 2 frames, got {len(t)}")
+    elif len(t) > max_frames:
+        p.add("t", f"{len(t):,} frames, over the limit of {max_frames:,} (max_frames)")
+        return None
+    t = t.astype(np.float64)  # integer times would wrap around in np.diff
     finite = np.isfinite(t)
     if not finite.all():
         p.add("t", f"non-finite values in {_frames(~finite)}")
-    elif (bad := np.diff(t) <= 0).any():
+        return len(t)
+    step = np.diff(t)
+    if (bad := step <= 0).any():
         p.add("t", f"must be strictly increasing; it is not at {_frames(np.r_[False, bad])}")
+    elif (bad := step < MIN_FRAME_STEP_S).any():
+        p.add(
+            "t",
+            f"frames must be at least {MIN_FRAME_STEP_S:g} s apart (at most {MAX_FPS:g} fps); "
+            f"they are not at {_frames(np.r_[False, bad])}",
+        )
+    span_limit = max_frames / SLOWEST_FPS_FOR_SPAN
+    if len(t) and not t[-1] - t[0] <= span_limit:
+        p.add(
+            "t",
+            f"spans {t[-1] - t[0]:g} s, over the {span_limit:g} s allowed "
+            f"(max_frames / {SLOWEST_FPS_FOR_SPAN:g} fps; raise max_frames to allow more)",
+        )
     return len(t)
 
 
@@ -460,12 +540,16 @@ def _check_valid_frames(
 ) -> None:
     if values is None or valid is None or len(values) != len(valid):
         return
-    flat = values.reshape(len(values), -1)
+    flat = values.reshape(len(values), int(np.prod(values.shape[1:])))  # also for T = 0
     finite = np.all(np.isfinite(flat), axis=1, keepdims=False).astype(bool)
     if (bad := valid & ~finite).any():
         p.add(key, f"non-finite values in {_frames(bad, 'valid ')}")
+    positions = np.where(finite[:, None], flat[:, :3] if is_pose else flat, 0.0)
+    if (bad := valid & (np.abs(positions).max(axis=1, initial=0.0) > MAX_ABS_POSITION_M)).any():
+        p.add(key, f"positions beyond {MAX_ABS_POSITION_M:g} m in {_frames(bad, 'valid ')}")
     if is_pose:
-        norm = np.linalg.norm(np.where(finite[:, None], flat[:, 3:7], 1.0), axis=1)
+        with np.errstate(over="ignore"):  # a huge quaternion has norm inf: non-unit
+            norm = np.linalg.norm(np.where(finite[:, None], flat[:, 3:7], 1.0), axis=1)
         if (bad := valid & finite & (np.abs(norm - 1.0) > QUAT_UNIT_TOL)).any():
             first = int(np.flatnonzero(bad)[0])
             p.add(
