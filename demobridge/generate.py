@@ -12,6 +12,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import partial
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from tqdm import tqdm
 
@@ -24,6 +25,9 @@ from retarget.coordinator.coordinator import Coordinator, RetargetResult
 from tasks.registry import RETARGET_ENV_KWARGS, SCENE_ENV_ID
 from tasks.synthetic.demos import noisy_synthetic_demo
 
+if TYPE_CHECKING:
+    from export.lerobot_writer import ExportReport
+
 
 @dataclass
 class GenerateReport:
@@ -32,14 +36,16 @@ class GenerateReport:
     repo_id: str
     exported: list[str] = field(default_factory=list)
     failed: list[tuple[str, str]] = field(default_factory=list)  # (demo, why)
-    export_summary: str = ""
+    exports: list[ExportReport] = field(default_factory=list)  # one per exported rollout
 
     def summary(self) -> str:
         n = len(self.exported) + len(self.failed)
         lines = [f"{self.task}: {len(self.exported)}/{n} demonstrations exported to {self.root}"]
         lines += [f"  skipped {demo}: {why}" for demo, why in self.failed]
-        if self.export_summary:
-            lines.append(self.export_summary)
+        if self.exports:
+            from export.lerobot_writer import combine_reports
+
+            lines.append(combine_reports(self.exports).summary())  # the whole batch
         return "\n".join(lines)
 
 
@@ -122,7 +128,7 @@ def generate(
             )  # fmt: skip
             append = True
             report.exported.append(name)
-            report.export_summary = exported.summary()
+            report.exports.append(exported)
     finally:
         runner.close()
     return report

@@ -17,12 +17,23 @@ from demobridge_env.scene.loader import load_scene
 from demobridge_env.scene.spec import SceneSpec
 from demobridge_env.task import SceneOnlyTask
 
+# The time limit (steps at 20 Hz) fits the tasks: the longest validated rollouts the retargeter
+# made over demo seeds 0-4, 1000-1002 and 2000-2001 ran 402 (MugOnPlate), 472 (CupStack) and
+# 430 (PourMilk) steps, first succeeding at steps 371, 441 and 325, so 600 (30 s) leaves a
+# perfect imitator 27% over the longest rollout. Override with gym.make(..., max_episode_steps=N)
+# or lerobot-eval's --env.episode_length=N.
+TASK_MAX_EPISODE_STEPS = 600
+# Scene-v0's rollouts grow with the demo (25-36 steps per second of demonstration: a 15 s
+# two-object demo ran 540 steps, a 22 s one of several holds 561); 1200 (60 s) fits demos of
+# about 30 s. Longer demos: gym.make(..., max_episode_steps=N).
+SCENE_MAX_EPISODE_STEPS = 1200
+
 # id -> (entry point, max_episode_steps)
 ENV_IDS: dict[str, tuple[str, int]] = {
-    "demobridge/MugOnPlate-v0": ("tasks.mug_on_plate:make_env", 300),
-    "demobridge/CupStack-v0": ("tasks.cup_stack:make_env", 300),
-    "demobridge/PourMilk-v0": ("tasks.pour_milk:make_env", 300),
-    "demobridge/Scene-v0": ("tasks.scene_env:make_env", 400),
+    "demobridge/MugOnPlate-v0": ("tasks.mug_on_plate:make_env", TASK_MAX_EPISODE_STEPS),
+    "demobridge/CupStack-v0": ("tasks.cup_stack:make_env", TASK_MAX_EPISODE_STEPS),
+    "demobridge/PourMilk-v0": ("tasks.pour_milk:make_env", TASK_MAX_EPISODE_STEPS),
+    "demobridge/Scene-v0": ("tasks.scene_env:make_env", SCENE_MAX_EPISODE_STEPS),
     "demobridge/PlannerBench-v0": ("retarget.bench.env:make_env", 400),
 }
 

@@ -3,7 +3,8 @@
 Only this package imports torch and lerobot (``pip install demobridge[lerobot]``).
 
 - :func:`export_rollouts` writes validated rollouts as a LeRobot dataset (``lerobot_writer``);
-- :func:`load_provenance` reads each episode's provenance back (``provenance``);
+- :func:`load_provenance` reads each episode's provenance back, :func:`reattach_provenance`
+  restores it after LeRobot's editing tools dropped it (``provenance``);
 - ``lerobot_env`` registers ``--env.type=demobridge`` for ``lerobot-eval``.
 """
 
@@ -16,8 +17,13 @@ from export.errors import (
     UnknownCameraError,
 )
 from export.lerobot_env import DemoBridgeEnvConfig
-from export.lerobot_writer import ExportReport, export_rollouts
-from export.provenance import load_provenance
+from export.lerobot_writer import ExportReport, combine_reports, export_rollouts
+from export.provenance import (
+    ProvenanceError,
+    load_provenance,
+    missing_provenance,
+    reattach_provenance,
+)
 
 __all__ = [
     "DatasetExistsError",
@@ -27,7 +33,11 @@ __all__ = [
     "IncompatibleDatasetError",
     "NoRolloutsError",
     "NotValidatedError",
+    "ProvenanceError",
     "UnknownCameraError",
+    "combine_reports",
     "export_rollouts",
     "load_provenance",
+    "missing_provenance",
+    "reattach_provenance",
 ]

@@ -9,6 +9,8 @@ complete files, and wraps each session in this journal:
 - :func:`begin` records the list of files under the dataset root and copies the files that a
   session rewrites in place (the top level of ``meta/``: ``info.json``, ``stats.json``,
   ``tasks.parquet`` and our provenance sidecar) into ``<root>/.demobridge_journal``;
+- :func:`protect` copies one more file into the journal before a session rewrites it (the
+  provenance column added to an episode table file that an older export wrote);
 - :func:`commit` deletes the journal once the episode is finalized;
 - :func:`recover` (run before any write, and on any error) finds a journal left by a killed
   process, deletes every file the interrupted session created and restores the copies.
@@ -30,6 +32,7 @@ _STAGING = ".demobridge_journal.tmp"
 _RETIRED = ".demobridge_journal.done"
 _MANIFEST = "manifest.json"
 _SNAPSHOT = "meta"
+_PROTECTED = "protected"  # files kept by protect(), by their path under the root
 _OURS = (JOURNAL, _STAGING, _RETIRED)
 
 
@@ -68,6 +71,28 @@ def begin(root: Path) -> None:
     _fsync_dir(root)
 
 
+def protect(root: Path, paths: list[Path]) -> None:
+    """Copy ``paths`` (files under ``root``) into the journal before they are rewritten, so
+    :func:`recover` puts them back. Files the session created are skipped (recover deletes
+    them); a file's first copy is kept. Needs a journal."""
+    journal = root / JOURNAL
+    if not journal.is_dir():
+        raise RuntimeError(f"{root} has no journal; call begin() first")
+    existed = set(json.loads((journal / _MANIFEST).read_text()))
+    for path in paths:
+        rel = path.relative_to(root)
+        saved = journal / _PROTECTED / rel
+        if rel.as_posix() not in existed or saved.exists():
+            continue
+        saved.parent.mkdir(parents=True, exist_ok=True)
+        tmp = saved.with_name(saved.name + ".tmp")
+        shutil.copy2(path, tmp)
+        with open(tmp, "rb") as f:
+            os.fsync(f.fileno())
+        os.replace(tmp, saved)
+    _fsync_dir(journal)
+
+
 def commit(root: Path) -> None:
     """The session finished: forget its journal (atomically, then tidy up)."""
     retired = root / _RETIRED
@@ -95,8 +120,14 @@ def recover(root: Path) -> bool:
             and not any(path.iterdir())
         ):
             path.rmdir()  # folders the session created (temp encoder dirs, new chunks)
-    for saved in sorted((journal / _SNAPSHOT).glob("*")):
-        target = root / "meta" / saved.name
+    restores = [(saved, root / "meta" / saved.name) for saved in (journal / _SNAPSHOT).glob("*")]
+    protected = journal / _PROTECTED
+    restores += [
+        (saved, root / saved.relative_to(protected))
+        for saved in protected.rglob("*")
+        if saved.is_file() and not saved.name.endswith(".tmp")
+    ]
+    for saved, target in sorted(restores):
         target.parent.mkdir(parents=True, exist_ok=True)
         tmp = target.with_name(target.name + ".restore")
         shutil.copy2(saved, tmp)

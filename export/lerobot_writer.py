@@ -10,13 +10,15 @@ frames arrive (``streaming_encoding=True``).
 
 The dataset's root is the dataset folder itself, as LeRobot's ``root`` argument: load it with
 ``LeRobotDataset(repo_id, root=root)``. Per-episode provenance (source run, demo, seed, planner
-config, initial physics state) goes to ``root/meta/demobridge_provenance.jsonl``
-(:mod:`export.provenance`).
+config, initial physics state) goes into LeRobot's episode table (column
+``demobridge/provenance``) and ``root/meta/demobridge_provenance.jsonl``
+(:mod:`export.provenance`). Resuming a dataset that LeRobot's tools edited re-attaches it.
 """
 
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import json
 import shutil
 import time
@@ -40,8 +42,17 @@ from export.errors import (
     NotValidatedError,
     UnknownCameraError,
 )
-from export.features import FeatureSpec, frame
-from export.provenance import append_provenance, episode_record, fingerprint, load_provenance
+from export.features import ACTION, STATE, FeatureSpec, frame
+from export.provenance import (
+    ProvenanceError,
+    episode_record,
+    fingerprint,
+    frames_sha256,
+    load_provenance,
+    missing_provenance,
+    reattach_provenance,
+    record_episode,
+)
 from export.quiet import no_progress_bars, quiet_encoding, silence_torchcodec_fallback
 from retarget.rollout import Rollout
 
@@ -100,6 +111,23 @@ class ExportReport:
         return "\n".join(lines)
 
 
+def combine_reports(reports: Sequence[ExportReport]) -> ExportReport:
+    """One report for consecutive export calls into one dataset (``demobridge generate``
+    exports each rollout as it is validated): counts, times and bytes add up, the dataset
+    totals are the last call's."""
+    if not reports:
+        raise ExportError("no export reports to combine")
+    last = reports[-1]
+    return dataclasses.replace(
+        last,
+        episodes_written=sum(r.episodes_written for r in reports),
+        frames_written=sum(r.frames_written for r in reports),
+        episodes_skipped=sum(r.episodes_skipped for r in reports),
+        wall_time_s=sum(r.wall_time_s for r in reports),
+        bytes_written=sum(r.bytes_written for r in reports),
+    )
+
+
 def export_rollouts(
     rollouts: Sequence[Rollout],
     repo_id: str,
@@ -124,7 +152,9 @@ def export_rollouts(
 
     Raises ``ExportError`` subclasses, before anything is written, for: no rollouts, a rollout
     that is not validated, an unknown camera, rollouts that cannot share one dataset, and a
-    dataset that exists (without ``resume``) or has other features (with it).
+    dataset that exists (without ``resume``) or has other features (with it). Resuming a
+    dataset that LeRobot's tools edited first re-attaches its provenance (from ``<root>_old``),
+    or raises ``ProvenanceError`` naming the episodes without it.
     """
     root = Path(root)
     names = _names(rollouts, sources)
@@ -133,6 +163,7 @@ def export_rollouts(
     if existing:
         journal.recover(root)
         _check_compatible(root, spec, fps)
+        _check_provenance(root)
 
     known = {rec["fingerprint"] for rec in load_provenance(root)} if existing else set()
     start = time.perf_counter()
@@ -228,15 +259,20 @@ class _EpisodeWriter:
         try:
             dataset = self._open(rollout.num_steps)
             env = self._env(rollout)
+            states, actions = [], []
             for t in range(rollout.num_steps):
-                dataset.add_frame(frame(rollout, t, self._render(env, rollout, t), self.spec))
+                step = frame(rollout, t, self._render(env, rollout, t), self.spec)
+                states.append(step[STATE])
+                actions.append(step[ACTION])
+                dataset.add_frame(step)
                 bar.update(1)
             with no_progress_bars():
                 dataset.save_episode()
             _check_videos(dataset.meta.latest_episode, rollout.num_steps, self.fps, source)
             dataset.finalize()
             episode_index = int(dataset.meta.total_episodes) - 1
-            append_provenance(self.root, episode_record(rollout, episode_index, source))
+            key = frames_sha256(np.stack(states), np.stack(actions))
+            record_episode(self.root, episode_record(rollout, episode_index, source, key))
             journal.commit(self.root)
         except BaseException:
             if dataset is not None:
@@ -415,6 +451,20 @@ def _check_compatible(root: Path, spec: FeatureSpec, fps: int) -> None:
             f"cannot append to {root}: " + "; ".join(problems) + " (use the same --cameras, "
             "--image-size and environment-state choice, or another --root)"
         )
+
+
+def _check_provenance(root: Path) -> None:
+    """A dataset that LeRobot's tools edited (episodes deleted, split) lost its provenance
+    records: re-attach them from the dataset itself or ``<root>_old``, or refuse to resume."""
+    if not missing_provenance(root):
+        return
+    try:
+        reattach_provenance(root)
+    except ProvenanceError as exc:
+        raise ProvenanceError(
+            f"cannot append to {root}: {exc}. Re-attach it first with "
+            "export.reattach_provenance(root, origins=[the original dataset])"
+        ) from exc
 
 
 def _dataset_bytes(root: Path) -> int:
