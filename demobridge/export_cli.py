@@ -77,6 +77,15 @@ def _add_writer_options(parser: argparse.ArgumentParser, cameras: str = DEFAULT_
         help="square image side in pixels (default 224)",
     )
     parser.add_argument(
+        "--control-mode",
+        choices=("joint_pos", "joint_delta", "ee_delta_pose"),
+        default="joint_pos",
+        help="how actions are written, converted from the executed joint targets",
+    )
+    parser.add_argument(
+        "--normalize-actions", action="store_true", help="write actions scaled to [-1, 1]"
+    )
+    parser.add_argument(
         "--no-environment-state",
         action="store_true",
         help="leave observation.environment_state (object poses) out",
@@ -116,6 +125,8 @@ def _cmd_export_lerobot(args: argparse.Namespace) -> int:
         image_size=_image_size(args.image_size),
         environment_state=not args.no_environment_state,
         sources=[str(d) for d in args.run_dirs],
+        control_mode=args.control_mode,
+        normalize_actions=args.normalize_actions,
     )
     print(report.summary())
     return 0

@@ -63,6 +63,8 @@ class DemoBridgeEnvConfig(EnvConfig):
     image_size: int = 224
     episode_length: int | None = None  # None: the env id's max_episode_steps
     terminate_on_success: bool = True
+    control_mode: str = "joint_pos"  # as the dataset's actions were written
+    normalize_actions: bool = False
     scene: str | None = None  # Scene-v0: the scene spec YAML ...
     demo: str | None = None  # ... and the demo whose own goal is the task
     features: dict[str, PolicyFeature] = field(default_factory=dict)
@@ -122,6 +124,10 @@ class DemoBridgeEnvConfig(EnvConfig):
         if self.obs_type == "pixels_agent_pos":
             kwargs["cameras"] = list(self.cameras)
             kwargs["image_size"] = (self.image_size, self.image_size)
+        if self.control_mode != "joint_pos":
+            kwargs["control_mode"] = self.control_mode
+        if self.normalize_actions:
+            kwargs["normalize_actions"] = True
         if self.scene is not None:
             kwargs["scene"] = self.scene
         if self.demo is not None:

@@ -23,7 +23,7 @@ import json
 import shutil
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, cast
 
@@ -140,12 +140,17 @@ def export_rollouts(
     sources: Sequence[str | None] | None = None,
     progress: bool = True,
     streaming_encoding: bool = True,
+    control_mode: str = "joint_pos",
+    normalize_actions: bool = False,
 ) -> ExportReport:
     """Write validated ``rollouts`` as episodes of the LeRobot dataset ``repo_id`` at ``root``.
 
     ``cameras`` are scene camera names (e.g. ``front``, ``stereo_left``), rendered at
     ``image_size`` = (width, height). ``environment_state`` adds the object poses.
     ``sources`` names each rollout (its run folder) in errors and in the provenance sidecar.
+    ``control_mode`` (``joint_pos``, ``joint_delta``, ``ee_delta_pose``) and
+    ``normalize_actions`` choose how the actions are written, converted from the executed
+    joint targets (``export.actions``); a rollout a mode cannot express is refused first.
     With ``resume``, episodes are appended to an existing dataset (rolling back first any
     episode a killed export left unfinished), rollouts already in it are skipped, and a root
     without a dataset is created. Without it an existing dataset is an error.
@@ -159,6 +164,9 @@ def export_rollouts(
     root = Path(root)
     names = _names(rollouts, sources)
     spec, fps = _check_rollouts(rollouts, names, cameras, image_size, environment_state)
+    spec = replace(spec, control_mode=control_mode, normalize_actions=normalize_actions)
+    for rollout in rollouts:  # before anything is written: every rollout must convert
+        spec.episode_actions(rollout)
     existing = _check_root(root, repo_id, resume)
     if existing:
         journal.recover(root)
@@ -259,9 +267,11 @@ class _EpisodeWriter:
         try:
             dataset = self._open(rollout.num_steps)
             env = self._env(rollout)
+            episode_actions = self.spec.episode_actions(rollout)
             states, actions = [], []
             for t in range(rollout.num_steps):
-                step = frame(rollout, t, self._render(env, rollout, t), self.spec)
+                images = self._render(env, rollout, t)
+                step = frame(rollout, t, images, self.spec, episode_actions)
                 states.append(step[STATE])
                 actions.append(step[ACTION])
                 dataset.add_frame(step)
@@ -381,7 +391,7 @@ def _check_rollouts(
         key = _env_key(rollout)
         if key not in available:
             env = rollout.make_env(obs_type="state")
-            available[key] = cast(DemoBridgeEnv, env.unwrapped).compiled.camera_names
+            available[key] = tuple(cast(DemoBridgeEnv, env.unwrapped).available_cameras)
             env.close()
         unknown = [c for c in cameras if c not in available[key]]
         if unknown:
