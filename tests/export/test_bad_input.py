@@ -36,9 +36,9 @@ def existing(short_rollouts: list[Rollout], tmp_path: Path) -> Path:
 
 def test_unknown_camera_lists_the_valid_ones(short_rollouts: list[Rollout], existing: Path) -> None:
     before = _digest(existing)
-    with pytest.raises(UnknownCameraError, match="wrist") as info:
+    with pytest.raises(UnknownCameraError, match="ceiling") as info:
         export_rollouts(
-            short_rollouts, "local/bad", existing, ["front", "wrist"], resume=True, progress=False
+            short_rollouts, "local/bad", existing, ["front", "ceiling"], resume=True, progress=False
         )
     assert "front" in str(info.value) and "stereo_left" in str(info.value)
     assert _digest(existing) == before
