@@ -89,7 +89,8 @@ def _build[T](cls: type[T], data: Any, where: str, problems: list[str]) -> T | N
     fields = {f.name: f for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
     unknown = [key for key in data if key not in fields and key != "format_version"]
     for key in unknown:
-        problems.append(f"{where}.{shorten(key)}: unknown key; valid keys: {', '.join(fields)}")
+        shown = key if isinstance(key, str) and key.isidentifier() else shorten(key)
+        problems.append(f"{where}.{shown}: unknown key; valid keys: {', '.join(fields)}")
     kwargs: dict[str, Any] = {}
     for name, value in data.items():
         if name not in fields:

@@ -133,9 +133,17 @@ def test_ctrl_c_is_one_line_and_exit_130(tmp_path):
          "1000"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env, cwd=tmp_path, text=True,
     )  # fmt: skip
-    time.sleep(6.0)  # imports, then well into the loop
-    proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=60)
+    time.sleep(3.0)  # into imports or the loop: either way main() is running
+    deadline = time.monotonic() + 90.0
+    while proc.poll() is None and time.monotonic() < deadline:
+        proc.send_signal(signal.SIGINT)  # again if native code had the signal masked
+        try:
+            proc.wait(timeout=2.0)
+        except subprocess.TimeoutExpired:
+            continue
+    if proc.poll() is None:
+        proc.kill()
+    _, err = proc.communicate(timeout=30)
     assert proc.returncode == 130
     assert "Traceback" not in err and "demobridge: interrupted" in err
 

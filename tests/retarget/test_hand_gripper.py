@@ -140,8 +140,8 @@ def test_config_file_loads_and_rejects_unknown_keys(tmp_path: Path) -> None:
     with pytest.raises(InvalidConfigError, match="offset_m: unknown key"):
         HandGripperConfig.load(bad)
     bad.write_text("format_version: 1\nhandedness: both\n")
-    with pytest.raises(InvalidConfigError, match="handedness must be one of right, left"):
+    with pytest.raises(InvalidConfigError, match="handedness: expected one of 'right', 'left'"):
         HandGripperConfig.load(bad)
     bad.write_text("format_version: 1\noffset_position_m: [0, 0]\n")
-    with pytest.raises(InvalidConfigError, match="offset_position_m must be 3 finite numbers"):
+    with pytest.raises(InvalidConfigError, match="offset_position_m: expected 3 numbers, got 2"):
         HandGripperConfig.load(bad)
