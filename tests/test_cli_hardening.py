@@ -132,6 +132,9 @@ def test_ctrl_c_is_one_line_and_exit_130(tmp_path):
         [sys.executable, "-m", "demobridge", "bench", "env", "--steps", "1000000", "--repeats",
          "1000"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env, cwd=tmp_path, text=True,
+        # pytest-xdist workers ignore SIGINT, and a child inherits that: restore the default,
+        # as a terminal gives it, so Python installs its KeyboardInterrupt handler.
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )  # fmt: skip
     time.sleep(3.0)  # into imports or the loop: either way main() is running
     deadline = time.monotonic() + 90.0
