@@ -37,7 +37,8 @@ test: lint test-fast test-slow
 
 # A long seeded fuzz run of the scene, demo, config and CLI readers (10,000 inputs per target).
 fuzz: $(STAMP)
-	DEMOBRIDGE_FUZZ_EXAMPLES=$${DEMOBRIDGE_FUZZ_EXAMPLES:-10000} $(PY) -m pytest -q -s tests/fuzz
+	DEMOBRIDGE_FUZZ_EXAMPLES=$${DEMOBRIDGE_FUZZ_EXAMPLES:-10000} DEMOBRIDGE_FUZZ_DEADLINE_S=10 \
+	  $(PY) -m pytest -q -s -p no:randomly --hypothesis-show-statistics tests/fuzz
 
 bench: $(STAMP)
 	$(VENV)/bin/demobridge bench env

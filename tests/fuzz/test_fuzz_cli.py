@@ -13,6 +13,7 @@ from pathlib import Path
 
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from yaml_mutations import fuzz_deadline
 
 from demobridge.cli import build_parser
 from demobridge_env.errors import DemoBridgeError
@@ -77,7 +78,7 @@ def _preflight(args: object) -> None:
 
 
 @settings(
-    max_examples=EXAMPLES, derandomize=True, deadline=None,
+    max_examples=EXAMPLES, derandomize=True, deadline=fuzz_deadline(),
     suppress_health_check=[HealthCheck.too_slow],
 )  # fmt: skip
 @given(command_lines())

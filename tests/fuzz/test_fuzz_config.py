@@ -13,7 +13,7 @@ import pytest
 import yaml
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
-from yaml_mutations import fuzz_examples, hostile_yaml
+from yaml_mutations import fuzz_deadline, fuzz_examples, hostile_yaml
 
 from demobridge_env.configfile import load_dataclass
 from demobridge_env.errors import DemoBridgeError, InvalidConfigError, ResourceLimitError
@@ -45,7 +45,7 @@ def seeds() -> dict[str, Any]:
 @settings(
     derandomize=True,
     max_examples=EXAMPLES,
-    deadline=None,
+    deadline=fuzz_deadline(),
     suppress_health_check=[HealthCheck.too_slow],
 )
 @given(data=st.data())

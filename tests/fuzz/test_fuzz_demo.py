@@ -34,6 +34,7 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from yaml_mutations import fuzz_deadline
 
 from demobridge_env.demo import Demo
 from demobridge_env.demo_import import load_hamer_foundationpose
@@ -49,7 +50,7 @@ NUM_FRAMES = 60
 FUZZ = settings(
     derandomize=True,
     max_examples=EXAMPLES,
-    deadline=None,
+    deadline=fuzz_deadline(),
     database=None,
     suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
 )

@@ -18,7 +18,7 @@ import pytest
 import trimesh
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
-from yaml_mutations import fuzz_examples, hostile_yaml
+from yaml_mutations import fuzz_deadline, fuzz_examples, hostile_yaml
 
 from demobridge_env.errors import DemoBridgeError
 from demobridge_env.scene.compiler import compile_scene
@@ -117,7 +117,7 @@ def check_scene_file(path: Path, env_check: bool = False) -> str:
 @settings(
     derandomize=True,
     max_examples=EXAMPLES,
-    deadline=None,
+    deadline=fuzz_deadline(),
     suppress_health_check=[HealthCheck.too_slow],
 )
 @given(data=st.data())

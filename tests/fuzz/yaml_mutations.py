@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import copy
 import os
+from datetime import timedelta
 from typing import Any
 
 import yaml
@@ -150,3 +151,10 @@ def hostile_yaml(draw: st.DrawFn, seed: dict[str, Any]) -> bytes:
     data = draw(mutated_data(seed)) if draw(st.integers(0, 4)) else copy.deepcopy(seed)
     text = yaml.safe_dump(data, sort_keys=False, default_flow_style=None, width=100)
     return draw(mutated_text(text)) if draw(st.booleans()) else text.encode("utf-8")
+
+
+def fuzz_deadline() -> timedelta | None:
+    """The per-input time limit: ``$DEMOBRIDGE_FUZZ_DEADLINE_S`` seconds (``make fuzz`` sets
+    10), or none (the default suite, on a shared machine, checks outcomes only)."""
+    raw = os.environ.get("DEMOBRIDGE_FUZZ_DEADLINE_S")
+    return timedelta(seconds=float(raw)) if raw else None
