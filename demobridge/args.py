@@ -11,6 +11,7 @@ import argparse
 import math
 import os
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import NoReturn
 
@@ -109,30 +110,32 @@ def out_dir(text: str) -> str:
     return text
 
 
-def in_file(text: str) -> str:
-    """An existing regular file to read."""
+def _existing(text: str, what: str, problem: Callable[[Path], str | None]) -> str:
     if not text or "\0" in text:
-        raise argparse.ArgumentTypeError(f"not a usable file name: {text[:60]!r}")
+        raise argparse.ArgumentTypeError(f"not a usable {what} name: {text[:60]!r}")
     try:
-        path = Path(text)
-        if not path.exists():
-            raise argparse.ArgumentTypeError(f"{text}: no such file")
-        if not path.is_file():
-            raise argparse.ArgumentTypeError(f"{text}: not a regular file")
+        why = problem(Path(text))
     except OSError as exc:
         raise argparse.ArgumentTypeError(f"{text[:60]}: {exc.strerror or exc}") from None
+    if why:
+        raise argparse.ArgumentTypeError(f"{text}: {why}")
     return text
+
+
+def in_file(text: str) -> str:
+    """An existing regular file to read."""
+
+    def problem(path: Path) -> str | None:
+        if not path.exists():
+            return "no such file"
+        return None if path.is_file() else "not a regular file"
+
+    return _existing(text, "file", problem)
 
 
 def in_dir(text: str) -> str:
-    if not text or "\0" in text:
-        raise argparse.ArgumentTypeError(f"not a usable folder name: {text[:60]!r}")
-    try:
-        if not Path(text).is_dir():
-            raise argparse.ArgumentTypeError(f"{text}: no such folder")
-    except OSError as exc:
-        raise argparse.ArgumentTypeError(f"{text[:60]}: {exc.strerror or exc}") from None
-    return text
+    """An existing folder to read."""
+    return _existing(text, "folder", lambda p: None if p.is_dir() else "no such folder")
 
 
 def env_id(text: str) -> str:

@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import sys
+from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import Any
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
@@ -96,7 +99,6 @@ def _cmd_retarget(args: argparse.Namespace) -> int:
 
 
 def _cmd_bench_tasks(args: argparse.Namespace) -> int:
-    from tqdm import tqdm
 
     from retarget.bench.tasks import (
         METHODS,
@@ -112,58 +114,60 @@ def _cmd_bench_tasks(args: argparse.Namespace) -> int:
     methods = parse_choices(args.methods, METHODS, "method")
     if args.demos < 1:
         raise DemoBridgeError(f"--demos must be >= 1, got {args.demos}")
-    total = len(tasks) * len(methods) * args.demos
-    with tqdm(total=total, desc="bench tasks", unit="rollout", file=sys.stderr) as bar:
+    with _progress(len(tasks) * len(methods) * args.demos, "bench tasks", "rollout") as step:
+        results = run_task_bench(tasks, methods, args.demos, args.seed, progress=step)
+    summary = json_summary(results, args.seed)
+    if args.out:
+        _save_results(args.out, summary, [r.__dict__ for r in results])
+        plot_results(results, Path(args.out) / "tasks_bench.png")
+    _print_results(args, summary, format_table(results), "results.json and tasks_bench.png")
+    return 0
+
+
+@contextlib.contextmanager
+def _progress(total: int, desc: str, unit: str) -> Iterator[Callable[[str], None]]:
+    """A progress bar on stderr, and the callback that advances it with a status text."""
+    from tqdm import tqdm
+
+    with tqdm(total=total, desc=desc, unit=unit, file=sys.stderr) as bar:
 
         def step(what: str) -> None:
             bar.set_postfix_str(what[:60])
             bar.update()
 
-        results = run_task_bench(tasks, methods, args.demos, args.seed, progress=step)
-    summary = json_summary(results, args.seed)
-    if args.out:
-        out = Path(args.out)
-        out.mkdir(parents=True, exist_ok=True)
-        rows = [r.__dict__ for r in results]
-        (out / "results.json").write_text(json.dumps({**summary, "demos": rows}, indent=2))
-        plot_results(results, out / "tasks_bench.png")
+        yield step
+
+
+def _save_results(out_dir: str, summary: dict[str, Any], rows: list[Any]) -> None:
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "results.json").write_text(json.dumps({**summary, "demos": rows}, indent=2))
+
+
+def _print_results(
+    args: argparse.Namespace, summary: dict[str, Any], table: str, wrote: str
+) -> None:
     if args.json:
         print(json.dumps(summary, allow_nan=False))
-    else:
-        print(format_table(results))
-        if args.out:
-            print(f"wrote {Path(args.out) / 'results.json'} and tasks_bench.png")
-    return 0
+        return
+    print(table)
+    if args.out:
+        print(f"wrote {wrote} in {args.out}")
 
 
 def _cmd_bench_demos(args: argparse.Namespace) -> int:
-    from tqdm import tqdm
-
     from retarget.bench.demos import PATTERNS, format_table, json_summary, rows, run_demo_bench
     from retarget.bench.tasks import parse_choices
 
     patterns = parse_choices(args.patterns, PATTERNS, "pattern")
     if args.demos < 1:
         raise DemoBridgeError(f"--demos must be >= 1, got {args.demos}")
-    total = len(patterns) * args.demos
-    with tqdm(total=total, desc="bench demos", unit="demo", file=sys.stderr) as bar:
-
-        def step(what: str) -> None:
-            bar.set_postfix_str(what[:60])
-            bar.update()
-
+    with _progress(len(patterns) * args.demos, "bench demos", "demo") as step:
         results = run_demo_bench(patterns, args.demos, args.seed, progress=step)
     summary = json_summary(results, args.seed)
     if args.out:
-        out = Path(args.out)
-        out.mkdir(parents=True, exist_ok=True)
-        (out / "results.json").write_text(json.dumps({**summary, "demos": rows(results)}, indent=2))
-    if args.json:
-        print(json.dumps(summary, allow_nan=False))
-    else:
-        print(format_table(results))
-        if args.out:
-            print(f"wrote {Path(args.out) / 'results.json'}")
+        _save_results(args.out, summary, rows(results))
+    _print_results(args, summary, format_table(results), "results.json")
     return 0
 
 
