@@ -36,7 +36,7 @@ from demobridge_env.errors import (
     InvalidStateError,
     ResourceLimitError,
 )
-from demobridge_env.limits import ENV_PREFIX, limits
+from demobridge_env.limits import limit_hint, limits
 from demobridge_env.pose import Pose
 from demobridge_env.rendering import LazyRenderer
 from demobridge_env.robot import panda_constants as pc
@@ -475,7 +475,6 @@ def _check_size(width: Any, height: Any, what: str) -> tuple[int | None, int | N
     if pixels > limits().max_image_pixels:
         raise ResourceLimitError(
             f"{what}: {width} x {height} pixels exceeds the limit of "
-            f"{limits().max_image_pixels:,} (max_image_pixels; raise it with --limit "
-            f"max_image_pixels=N or {ENV_PREFIX}MAX_IMAGE_PIXELS)"
+            f"{limits().max_image_pixels:,} ({limit_hint('max_image_pixels')})"
         )
     return (None if width is None else int(width), None if height is None else int(height))

@@ -112,12 +112,16 @@ def override_limits(**overrides: int | float) -> Iterator[Limits]:
         _current = before
 
 
+def limit_hint(name: str) -> str:
+    """How to raise a limit, for the end of a ``ResourceLimitError`` message."""
+    return f"{name}; raise it with --limit {name}=N or {ENV_PREFIX}{name.upper()}"
+
+
 def check_file_size(path: object, size: int, limit_name: str, what: str) -> None:
     """Raise ``ResourceLimitError`` if ``size`` exceeds the named limit."""
     limit = getattr(limits(), limit_name)
     if size > limit:
         raise ResourceLimitError(
             f"{path}: {what} is {size:,} bytes, over the limit of {limit:,} "
-            f"({limit_name}; raise it with --limit {limit_name}=N or "
-            f"{ENV_PREFIX}{limit_name.upper()})"
+            f"({limit_hint(limit_name)})"
         )

@@ -35,7 +35,7 @@ from numpy.lib import format as npy_format
 from numpy.typing import NDArray
 
 from demobridge_env.errors import InvalidDemoError, ResourceLimitError
-from demobridge_env.limits import ENV_PREFIX, check_file_size, limits
+from demobridge_env.limits import check_file_size, limit_hint, limits
 
 Report = Callable[[str, str], None]  # (array key, message)
 
@@ -92,8 +92,7 @@ def capped(source: str, lines: Sequence[str]) -> list[str]:
 def limit_error(source: str, what: str, value: int, limit_name: str) -> ResourceLimitError:
     limit = getattr(limits(), limit_name)
     return ResourceLimitError(
-        f"{source}: {what} is {value:,}, over the limit of {limit:,} ({limit_name}; raise it "
-        f"with --limit {limit_name}=N or {ENV_PREFIX}{limit_name.upper()})"
+        f"{source}: {what} is {value:,}, over the limit of {limit:,} ({limit_hint(limit_name)})"
     )
 
 
@@ -220,8 +219,7 @@ def _check_directory(f: IO[bytes], source: str) -> None:
 def _members_error(source: str, what: str, limit: int) -> ResourceLimitError:
     return ResourceLimitError(
         f"{source}: {what}, over the {limit:,} a demo of at most max_objects objects needs "
-        f"(5 arrays and 2 per object; raise it with --limit max_objects=N or "
-        f"{ENV_PREFIX}MAX_OBJECTS)"
+        f"(5 arrays and 2 per object; {limit_hint('max_objects').partition('; ')[2]})"
     )
 
 

@@ -61,6 +61,11 @@ class Task(ABC):
         name = next((o.name for o in view.compiled.spec.objects if o.graspable), None)
         return None if name is None else DenseGoal(name)
 
+    def goal_pose(self, name: str) -> Pose | None:
+        """Where object ``name`` must end up, when the task defines one pose for it (a demo's
+        goal does; a predicate over relations, such as "on the plate", does not)."""
+        return None
+
     def default_reset_options(self) -> dict[str, Any]:
         """Reset options this task always wants (a caller's own options override them)."""
         return {}

@@ -29,7 +29,7 @@ from typing import Any
 import yaml
 
 from demobridge_env.errors import DemoBridgeError, ResourceLimitError
-from demobridge_env.limits import ENV_PREFIX, check_file_size, limits
+from demobridge_env.limits import check_file_size, limit_hint, limits
 
 # What any reader of a file (YAML, meshes through trimesh and qhull) may raise on hostile
 # input; the loaders turn these into their own error at the boundary. qhull's QhullError is a
@@ -43,11 +43,6 @@ _CONSTRUCTOR_ERRORS: tuple[type[Exception], ...] = (
     ValueError, TypeError, KeyError, AttributeError, IndexError, OverflowError,
 )  # fmt: skip
 _PARSE_ERRORS = FILE_ERRORS + _CONSTRUCTOR_ERRORS
-
-
-def limit_hint(name: str) -> str:
-    """How to raise a limit, for the end of a ``ResourceLimitError`` message."""
-    return f"{name}; raise it with --limit {name}=N or {ENV_PREFIX}{name.upper()}"
 
 
 def _where(source: str, mark: yaml.Mark | None) -> str:

@@ -21,8 +21,8 @@ from numpy.typing import NDArray
 from demobridge_env.demo import Demo
 from demobridge_env.errors import DemoBridgeError
 from demobridge_env.pose import Pose
+from demobridge_env.robot.reach import SHOULDER_M
 from demobridge_env.scene.spec import SceneSpec
-from retarget.coordinator.reach import SHOULDER_M
 from tasks.common import yaw_pose
 
 EDGE_STEP_M = 0.025

@@ -9,13 +9,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from demobridge_env.errors import InvalidSceneError, MeshLoadError, ResourceLimitError
-from demobridge_env.limits import limits
+from demobridge_env.limits import limit_hint, limits
 from demobridge_env.pose import Pose
 from demobridge_env.robot import panda_constants as pc
 from demobridge_env.scene.fields import FieldReader
 from demobridge_env.scene.meshes import load_mesh
 from demobridge_env.scene.spec import CameraSpec, ObjectSpec, PartSpec, RobotSpec, TableSpec
-from demobridge_env.yaml_safe import cap_problems, limit_hint, shorten
+from demobridge_env.yaml_safe import cap_problems, shorten
 
 TABLE_BODY_NAME = "table"
 # Body names the compiled scene already uses; objects may not take them.

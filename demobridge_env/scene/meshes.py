@@ -34,8 +34,7 @@ import trimesh
 from scipy.spatial import QhullError
 
 from demobridge_env.errors import MeshLoadError, ResourceLimitError
-from demobridge_env.limits import check_file_size, limits
-from demobridge_env.yaml_safe import limit_hint
+from demobridge_env.limits import check_file_size, limit_hint, limits
 
 MESH_EXTENSIONS: tuple[str, ...] = (".obj", ".stl", ".glb", ".gltf", ".ply")
 CACHE_ENV_VAR = "DEMOBRIDGE_CACHE"

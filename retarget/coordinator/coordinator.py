@@ -100,7 +100,8 @@ class Coordinator(PhaseSteps):
         """Retarget ``demo``; raises ``InvalidDemoError`` / ``DemoBridgeError`` on bad input,
         and otherwise returns a result whose report says how far it got and why."""
         start = time.perf_counter()
-        self._deadline = start + (self.timeout_s or limits().retarget_timeout_s)
+        self._budget_s = self.timeout_s or limits().retarget_timeout_s
+        self._deadline = start + self._budget_s
         validate_demo(demo)
         check_objects(demo, [o.name for o in self.compiled.spec.objects])
         t0 = time.perf_counter()
@@ -232,7 +233,7 @@ class Coordinator(PhaseSteps):
         if time.perf_counter() > self._deadline:
             raise _AttemptBudgetExhausted(
                 f"gave up after {len(report.attempts)} attempts: out of time "
-                f"({self.timeout_s or limits().retarget_timeout_s:g} s, --timeout)"
+                f"({self._budget_s:g} s, --timeout)"
             )
         attempt = Attempt(phase, len(report.attempts) + 1, label, "plan_failed")
         report.attempts.append(attempt)

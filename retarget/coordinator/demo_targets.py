@@ -15,20 +15,7 @@ from demobridge_env.demo import Demo
 from demobridge_env.pose import Pose
 from retarget.events.phases import Events
 from retarget.hand_gripper import HandGripperConfig, hand_to_gripper
-from tasks.poses import find_dwell, quat_angle, resting_pose, robust_pose, tilt_rad, upright
-
-__all__ = [
-    "DemoTargets",
-    "HoldTargets",
-    "demo_targets",
-    "find_dwell",
-    "initial_object_poses",
-    "quat_angle",
-    "resting_pose",
-    "robust_pose",
-    "tilt_rad",
-    "upright",
-]
+from tasks.poses import find_dwell, resting_pose, robust_pose, tilt_rad
 
 POSE_WINDOW = 9  # frames a resting pose is estimated over
 

@@ -8,7 +8,9 @@ A failed check raises ``PhaseFailed``; the search then rolls back and tries the 
 
 from __future__ import annotations
 
+import contextlib
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -19,6 +21,7 @@ from numpy.typing import NDArray
 from demobridge_env.env import DemoBridgeEnv
 from demobridge_env.errors import DemoBridgeError
 from demobridge_env.pose import Pose
+from demobridge_env.robot.reach import reach_offsets
 from demobridge_env.scene.compiler import CompiledScene
 from demobridge_env.scene.spec import ObjectSpec
 from retarget.collision.world import OBSTACLES
@@ -29,11 +32,10 @@ from retarget.coordinator.checks import (
     unplanned_contacts,
 )
 from retarget.coordinator.config import CoordinatorConfig
-from retarget.coordinator.demo_targets import HoldTargets, robust_pose
+from retarget.coordinator.demo_targets import HoldTargets
 from retarget.coordinator.execute import GRIPPER_CLOSED, GRIPPER_OPEN, Executor
 from retarget.coordinator.paths import compose_path, thin, warp_path
 from retarget.coordinator.reach import (
-    clamp_to_reach,
     lift_touchdowns,
     path_fidelity,
     reachable_object_path,
@@ -45,6 +47,7 @@ from retarget.planner import MotionPlanner
 from retarget.scene_world import object_hull
 from retarget.types import TABLE, Attachment, Plan, PlanningFailed, PlanRequest
 from tasks.common import yaw_pose
+from tasks.poses import robust_pose
 
 UP = np.array([0.0, 0.0, 1.0])
 PLAN_POSITION_TOLERANCE_M = 0.01  # a plan ending farther from its goal is a failure
@@ -113,9 +116,19 @@ class PhaseSteps:
         for name in self.graspable:
             self.planner.world.move_object(name, self.env.view.object_pose(name))
 
-    def _plan(self, request: PlanRequest, attempt: Attempt) -> Plan:
+    @contextlib.contextmanager
+    def _timed(self, attempt: Attempt) -> Iterator[None]:
+        """Charge the planning time to the attempt and the run."""
         t0 = time.perf_counter()
         try:
+            yield
+        finally:
+            dt = time.perf_counter() - t0
+            attempt.plan_time_s += dt
+            self._plan_time += dt
+
+    def _plan(self, request: PlanRequest, attempt: Attempt) -> Plan:
+        with self._timed(attempt):
             plan = self.planner.plan(request)
             self._attempt_plans.setdefault(attempt.number, []).append(plan.q)  # for viewers
             if (
@@ -131,24 +144,15 @@ class PhaseSteps:
                     plan.stage_times_s,
                 )
             return plan
-        finally:
-            dt = time.perf_counter() - t0
-            attempt.plan_time_s += dt
-            self._plan_time += dt
 
     def _straight(
         self, goal: Pose, attempt: Attempt, attach: Attachment | None, ignore: tuple[str, ...]
     ) -> Plan:
-        t0 = time.perf_counter()
-        try:
+        with self._timed(attempt):
             request = PlanRequest(self.env.robot_q(), goal, attach=attach, seed=self.seed)
             plan = self.planner.straight(request, ignore=ignore)
             self._attempt_plans.setdefault(attempt.number, []).append(plan.q)
             return plan
-        finally:
-            dt = time.perf_counter() - t0
-            attempt.plan_time_s += dt
-            self._plan_time += dt
 
     def _move_straight(
         self,
@@ -194,7 +198,7 @@ class PhaseSteps:
         reference = None
         if option.follow_demo and len(hold.tcp_reach_path) >= 2:
             reference = thin(warp_path(hold.tcp_reach_path, view.tcp_pose(), T_pregrasp))
-            reference[:, :3] += clamp_to_reach(reference[:, :3], self._base)
+            reference[:, :3] += reach_offsets(reference[:, :3], self._base)
         request = PlanRequest(self.env.robot_q(), T_pregrasp, reference=reference, seed=self.seed)
         plan = self._plan(request, attempt)
         self._exec.set_gripper(
@@ -234,10 +238,9 @@ class PhaseSteps:
         object's last hold aims at the task's goal for it, when the task has one (a demo
         goal), so the coordinator and the success predicate agree on where it goes."""
         place = hold.T_world_object_place
-        goal_pose = getattr(self.env.task_spec, "goal_pose", None)
         last = [h for h in self._holds if h.object_name == hold.object_name][-1]
-        if goal_pose is not None and hold is last:
-            place = goal_pose(hold.object_name) or place
+        if hold is last:
+            place = self.env.task_spec.goal_pose(hold.object_name) or place
         if yaw_deg:
             turn = yaw_pose(0.0, 0.0, 0.0, np.deg2rad(yaw_deg))
             place = Pose(place.position, (turn @ place).quat_wxyz)

@@ -26,7 +26,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from demobridge_env.pose import Pose
-from demobridge_env.robot.reach import REACH_MAX_M, REACH_MIN_M, SHOULDER_M, reach_offsets, shoulder
+from demobridge_env.robot.reach import reach_offsets
 from retarget.bench.metrics import ndtw
 from retarget.coordinator.checks import path_deviation_m, peak_tilt_rad
 from retarget.coordinator.paths import thin
@@ -52,11 +52,6 @@ def lift_touchdowns(path: NDArray[np.float64], floor_z: float) -> NDArray[np.flo
     return out
 
 
-def clamp_to_reach(tcp_positions: NDArray[np.float64], T_world_base: Pose) -> NDArray[np.float64]:
-    """Rule 2 on TCP positions ``(N, 3)``: the offsets that bring each into the shell."""
-    return reach_offsets(tcp_positions, T_world_base)
-
-
 def reachable_object_path(
     object_path: NDArray[np.float64], T_object_tcp: Pose, T_world_base: Pose
 ) -> NDArray[np.float64]:
@@ -64,7 +59,7 @@ def reachable_object_path(
     R = np.array([Pose(quat_wxyz=q).rotation_matrix() for q in object_path[:, 3:]])
     tcp = object_path[:, :3] + R @ T_object_tcp.position
     out = object_path.copy()
-    out[:, :3] += clamp_to_reach(tcp, T_world_base)
+    out[:, :3] += reach_offsets(tcp, T_world_base)
     return out
 
 
@@ -100,6 +95,3 @@ def path_fidelity(
         executed_peak_tilt_deg=float(np.rad2deg(peak_tilt_rad(executed[:, 3:]))),
         followed_demo=followed_demo,
     )
-
-
-__all__ = ["REACH_MAX_M", "REACH_MIN_M", "SHOULDER_M", "shoulder"]

@@ -25,7 +25,7 @@ EXAMPLES = int(os.environ.get("DEMOBRIDGE_FUZZ_EXAMPLES", "200"))
 COMMANDS = (
     ["demo"], ["retarget"], ["generate"], ["synth"], ["envs"], ["export", "lerobot"],
     ["bench", "env"], ["bench", "planner"], ["bench", "planner-speed"], ["bench", "tasks"],
-    ["bench", "demos"], ["bench", "export"], [],
+    ["bench", "demos"], ["bench", "export"], ["view"], [],
 )  # fmt: skip
 FLAGS = (
     "--out", "--seed", "--task", "--scene", "--demo", "--demos", "--root", "--repo-id",
@@ -33,12 +33,14 @@ FLAGS = (
     "--steps", "--frames", "--repeats", "--split", "--setting", "--methods", "--scenes",
     "--obstacles", "--patterns", "--pattern", "--timeout", "--place-robot", "--limit",
     "--no-video", "--episodes", "--no-export", "--clean", "--help", "-h", "--bogus",
+    "--confine-paths", "--control-mode", "--normalize-actions", "--images-every",
 )  # fmt: skip
 REPO = Path(__file__).resolve().parents[2]
 VALUES = (
     "0", "1", "-1", "7", "10" * 40, "1e309", "nan", "inf", "-0", "0.5", "", " ", "all", "both",
     "mug_on_plate", "auto", "scene", "front", "a/b", "max_frames=3", "bogus=1", "x=",
     "demobridge/MugOnPlate-v0", "nope", "os:system", "multi", "/dev/null", "/dev/zero",
+    "joint_delta", "ee_delta_pose", "runs/none",
     "/nonexistent/dir/x", "/", str(REPO / "README.md"), str(REPO / "assets"),
     "x" * 300, "é", "../../../../etc/passwd", "--", "-",
 )  # fmt: skip

@@ -190,7 +190,7 @@ def test_demo_without_a_grasp_is_rejected(mug_env):
 
 
 def test_a_less_tilted_pause_keeps_the_object_top_in_place(mug_env):
-    from retarget.coordinator.demo_targets import tilt_rad
+    from tasks.poses import tilt_rad
 
     coordinator = _coordinator(mug_env)
     half = np.deg2rad(100.0) / 2  # tipped 100 deg about x, as in a pour

@@ -6,14 +6,8 @@ import numpy as np
 import pytest
 
 from demobridge_env.pose import Pose
-from retarget.coordinator.reach import (
-    REACH_MAX_M,
-    TOUCHDOWN_CLEARANCE_M,
-    clamp_to_reach,
-    lift_touchdowns,
-    path_fidelity,
-    shoulder,
-)
+from demobridge_env.robot.reach import REACH_MAX_M, reach_offsets, shoulder
+from retarget.coordinator.reach import TOUCHDOWN_CLEARANCE_M, lift_touchdowns, path_fidelity
 from retarget.placement import BASE_CLEARANCE_M, auto_base
 from tasks.mug_on_plate import MugOnPlate
 from tasks.synthetic.demos import synthetic_demo
@@ -49,7 +43,7 @@ def test_out_of_reach_points_come_onto_the_shell_along_the_shoulder_ray() -> Non
     base = Pose(np.array([0.1, 0.2, 0.0]))
     s = shoulder(base)
     points = np.array([s + [0.5, 0.0, 0.0], s + [0.0, 0.0, 1.2], s + [0.6, 0.6, 0.3]])
-    moved = points + clamp_to_reach(points, base)
+    moved = points + reach_offsets(points, base)
     assert np.allclose(moved[0], points[0])  # in reach: untouched
     for p, q in zip(points[1:], moved[1:], strict=True):
         assert np.linalg.norm(q - s) == pytest.approx(REACH_MAX_M)
