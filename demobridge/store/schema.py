@@ -1,0 +1,111 @@
+"""The project store's schema and its migrations.
+
+The schema version is SQLite's ``PRAGMA user_version``. ``MIGRATIONS[v]`` takes a store from
+version ``v`` to ``v + 1``; :func:`migrate` applies every missing step in one transaction, so
+a store is never left half-migrated. A store written by a newer DemoBridge (a version above
+``SCHEMA_VERSION``) is refused rather than guessed at.
+"""
+
+from __future__ import annotations
+
+import sqlite3
+
+SCHEMA_VERSION = 1
+
+_V1 = """
+CREATE TABLE scenes (
+    id INTEGER PRIMARY KEY,
+    name TEXT NOT NULL UNIQUE,          -- a task name (mug_on_plate) or a scene file's stem
+    env_id TEXT NOT NULL,
+    spec_path TEXT,                     -- the scene spec YAML (NULL for built-in tasks)
+    created REAL NOT NULL
+);
+CREATE TABLE demos (
+    id INTEGER PRIMARY KEY,
+    scene_id INTEGER NOT NULL REFERENCES scenes(id),
+    name TEXT NOT NULL,                 -- unique within its scene
+    kind TEXT NOT NULL CHECK (kind IN ('file', 'synthetic', 'variant')),
+    path TEXT NOT NULL,                 -- the demo file (.npz)
+    source TEXT,                        -- where it came from (the user's file, a seed)
+    sha256 TEXT NOT NULL,
+    parent_id INTEGER REFERENCES demos(id),  -- a variant's source demo
+    params TEXT NOT NULL DEFAULT '{}',  -- JSON: a variant's object poses, moved objects, ...
+    created REAL NOT NULL,
+    UNIQUE (scene_id, name)
+);
+CREATE TABLE runs (
+    id INTEGER PRIMARY KEY,
+    demo_id INTEGER NOT NULL REFERENCES demos(id),
+    kind TEXT NOT NULL CHECK (kind IN ('retarget', 'augment')),
+    seed INTEGER NOT NULL,
+    config_hash TEXT NOT NULL,
+    config TEXT NOT NULL,               -- JSON: the planner and coordinator config
+    status TEXT NOT NULL DEFAULT 'pending'
+        CHECK (status IN ('pending', 'running', 'validated', 'failed', 'error')),
+    stage TEXT,                         -- the furthest stage reached
+    failure TEXT,
+    attempts INTEGER,
+    times TEXT NOT NULL DEFAULT '{}',   -- JSON seconds: planning, physics, rendering, total
+    run_dir TEXT,
+    rejected INTEGER NOT NULL DEFAULT 0,  -- a person rejected it: never exported
+    tries INTEGER NOT NULL DEFAULT 0,     -- how many times it was started
+    worker TEXT,
+    created REAL NOT NULL,
+    started REAL,
+    finished REAL,
+    UNIQUE (demo_id, kind, seed, config_hash)
+);
+CREATE INDEX runs_status ON runs (status);
+CREATE TABLE datasets (
+    id INTEGER PRIMARY KEY,
+    repo_id TEXT NOT NULL,
+    root TEXT NOT NULL UNIQUE,
+    cameras TEXT NOT NULL,              -- JSON list
+    image_size TEXT NOT NULL,           -- JSON [width, height]
+    created REAL NOT NULL
+);
+CREATE TABLE episodes (
+    dataset_id INTEGER NOT NULL REFERENCES datasets(id),
+    episode_index INTEGER NOT NULL,
+    run_id INTEGER NOT NULL REFERENCES runs(id),
+    fingerprint TEXT NOT NULL,
+    created REAL NOT NULL,
+    PRIMARY KEY (dataset_id, episode_index),
+    UNIQUE (dataset_id, run_id),
+    UNIQUE (dataset_id, fingerprint)
+);
+"""
+
+MIGRATIONS: dict[int, str] = {0: _V1}
+
+
+def version(conn: sqlite3.Connection) -> int:
+    return int(conn.execute("PRAGMA user_version").fetchone()[0])
+
+
+def migrate(conn: sqlite3.Connection, target: int = SCHEMA_VERSION) -> list[int]:
+    """Bring ``conn``'s schema up to ``target``; returns the versions it passed through."""
+    done: list[int] = []
+    current = version(conn)
+    if current >= target:
+        return done
+    conn.execute("BEGIN IMMEDIATE")
+    try:
+        current = version(conn)  # another process may have migrated meanwhile
+        while current < target:
+            for statement in _statements(MIGRATIONS[current]):
+                conn.execute(statement)
+            current += 1
+            conn.execute(f"PRAGMA user_version = {current}")
+            done.append(current)
+        conn.execute("COMMIT")
+    except BaseException:
+        conn.execute("ROLLBACK")
+        raise
+    return done
+
+
+def _statements(script: str) -> list[str]:
+    """The statements of a migration script (``executescript`` would commit on its own)."""
+    lines = [line.split("--", 1)[0] for line in script.splitlines()]
+    return [s.strip() for s in "\n".join(lines).split(";") if s.strip()]
