@@ -14,7 +14,7 @@ $(STAMP): pyproject.toml constraints.txt scripts/install_system_deps.sh scripts/
 	scripts/install_system_deps.sh
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -c constraints.txt -e '.[dev,lerobot,fast]'
+	$(PY) -m pip install -q -c constraints.txt -e '.[dev,lerobot,fast,ray,ui]'
 	scripts/setup_hands_venv.sh $(PYTHON)
 	touch $(STAMP)
 

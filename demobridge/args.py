@@ -55,6 +55,20 @@ def count(text: str) -> int:
     return value
 
 
+MAX_WORKERS = 1024
+
+
+def workers(text: str) -> int:
+    """A worker count: 1 runs in this process, more start Ray actors."""
+    value = _int(text)
+    if not 1 <= value <= MAX_WORKERS:
+        raise argparse.ArgumentTypeError(
+            f"must be a number of workers in [1, {MAX_WORKERS}] (1: in this process, "
+            f"no Ray), got {value}"
+        )
+    return value
+
+
 def nonnegative_count(text: str) -> int:
     value = _int(text)
     if not 0 <= value <= MAX_COUNT:

@@ -198,6 +198,9 @@ def _cmd_generate(args: argparse.Namespace) -> int:
     if args.scene is not None:
         args.scene = str(Path(args.scene).resolve())
     name = args.task or Path(str(args.scene)).stem
+    from demobridge.store_cli import open_store
+
+    store = open_store(args.store, required=False)
     report = generate(
         args.task or "",
         args.demos,
@@ -210,7 +213,12 @@ def _cmd_generate(args: argparse.Namespace) -> int:
         resume=args.resume,
         image_size=(args.image_size, args.image_size),
         scene=Path(args.scene) if args.scene else None,
+        workers=args.workers,
+        ray_address=args.ray_address,
+        store=store,
     )
+    if store is not None:
+        store.close()
     print(report.summary())
     return 0 if report.exported else 1
 
@@ -257,6 +265,22 @@ def _cmd_envs(args: argparse.Namespace) -> int:
     for env_id in ENV_IDS:
         print(env_id)
     return 0
+
+
+def add_batch_args(p: argparse.ArgumentParser) -> None:
+    """``--workers``, ``--ray-address`` and ``--store``: how a batch command runs and records."""
+    p.add_argument(
+        "--workers", type=A.workers, default=1,
+        help="parallel workers (default 1: in this process; more: Ray actors)",
+    )  # fmt: skip
+    p.add_argument(
+        "--ray-address", default=None,
+        help="join the Ray cluster at HOST:PORT (default: start a local Ray instance)",
+    )  # fmt: skip
+    p.add_argument(
+        "--store", type=A.in_dir, default=None,
+        help="record into this project store (default: the one holding the working directory)",
+    )  # fmt: skip
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -330,6 +354,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     gen.add_argument("--image-size", type=A.image_size, default=224)
     gen.add_argument("--resume", action="store_true", help="append to an existing dataset")
+    add_batch_args(gen)
     gen.set_defaults(func=_cmd_generate)
 
     synth = sub.add_parser(
@@ -434,6 +459,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     bspeed.add_argument("--json", action="store_true", help="print the figures as JSON")
     bspeed.set_defaults(func=_cmd_bench_planner_speed)
+    from demobridge.store_cli import register as register_store
+
+    register_store(sub)
     from demobridge.export_cli import register as register_export
 
     register_export(sub)

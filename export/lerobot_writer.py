@@ -22,7 +22,7 @@ import dataclasses
 import json
 import shutil
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, cast
@@ -138,6 +138,7 @@ def export_rollouts(
     image_size: tuple[int, int] = DEFAULT_IMAGE_SIZE,
     environment_state: bool = True,
     sources: Sequence[str | None] | None = None,
+    frames: Sequence[Mapping[str, np.ndarray] | None] | None = None,
     progress: bool = True,
     streaming_encoding: bool = True,
     control_mode: str = "joint_pos",
@@ -148,6 +149,8 @@ def export_rollouts(
     ``cameras`` are scene camera names (e.g. ``front``, ``stereo_left``), rendered at
     ``image_size`` = (width, height). ``environment_state`` adds the object poses.
     ``sources`` names each rollout (its run folder) in errors and in the provenance sidecar.
+    ``frames`` gives, per rollout, frames already rendered (camera -> (T, H, W, 3) uint8, as
+    a batch worker renders them from the stored states); the writer then only encodes.
     ``control_mode`` (``joint_pos``, ``joint_delta``, ``ee_delta_pose``) and
     ``normalize_actions`` choose how the actions are written, converted from the executed
     joint targets (``export.actions``); a rollout a mode cannot express is refused first.
@@ -164,6 +167,7 @@ def export_rollouts(
     root = Path(root)
     names = _names(rollouts, sources)
     spec, fps = _check_rollouts(rollouts, names, cameras, image_size, environment_state)
+    given = _check_frames(rollouts, names, frames, spec)
     spec = replace(spec, control_mode=control_mode, normalize_actions=normalize_actions)
     for rollout in rollouts:  # before anything is written: every rollout must convert
         spec.episode_actions(rollout)
@@ -176,21 +180,21 @@ def export_rollouts(
     known = {rec["fingerprint"] for rec in load_provenance(root)} if existing else set()
     start = time.perf_counter()
     bytes_before = _dataset_bytes(root) if existing else 0
-    written = frames = skipped = 0
+    written = frame_count = skipped = 0
     writer = _EpisodeWriter(repo_id, root, spec, fps, existing, streaming_encoding)
     total = sum(r.num_steps for r in rollouts)
     try:
         with quiet_encoding(), tqdm(total=total, unit="frame", disable=not progress) as bar:
-            for rollout, name in zip(rollouts, names, strict=True):
+            for rollout, name, images in zip(rollouts, names, given, strict=True):
                 bar.set_description(f"episode {written + skipped + 1}/{len(rollouts)}")
                 if fingerprint(rollout) in known:
                     skipped += 1
                     bar.update(rollout.num_steps)
                     continue
-                writer.write(rollout, name, bar)
+                writer.write(rollout, name, bar, images)
                 known.add(fingerprint(rollout))
                 written += 1
-                frames += rollout.num_steps
+                frame_count += rollout.num_steps
     finally:
         writer.close()
     wall = time.perf_counter() - start
@@ -202,7 +206,7 @@ def export_rollouts(
         fps=fps,
         cameras=spec.cameras,
         episodes_written=written,
-        frames_written=frames,
+        frames_written=frame_count,
         episodes_skipped=skipped,
         total_episodes=int(info.get("total_episodes", 0)),
         total_frames=int(info.get("total_frames", 0)),
@@ -261,16 +265,26 @@ class _EpisodeWriter:
         journal.begin(self.root)
         return dataset
 
-    def write(self, rollout: Rollout, source: str, bar: tqdm[Any]) -> None:
+    def write(
+        self,
+        rollout: Rollout,
+        source: str,
+        bar: tqdm[Any],
+        rendered: Mapping[str, np.ndarray] | None = None,
+    ) -> None:
         first_episode = not self.existing
         dataset = None
         try:
             dataset = self._open(rollout.num_steps)
-            env = self._env(rollout)
+            env = self._env(rollout) if rendered is None else None
             episode_actions = self.spec.episode_actions(rollout)
             states, actions = [], []
             for t in range(rollout.num_steps):
-                images = self._render(env, rollout, t)
+                images = (
+                    self._render(env, rollout, t)
+                    if rendered is None
+                    else {c: rendered[c][t] for c in self.spec.cameras}
+                )
                 step = frame(rollout, t, images, self.spec, episode_actions)
                 states.append(step[STATE])
                 actions.append(step[ACTION])
@@ -346,6 +360,36 @@ def _names(rollouts: Sequence[Rollout], sources: Sequence[str | None] | None) ->
         or f"rollout {i} ({r.env_id}, seed {r.reset_seed})"
         for i, r in enumerate(rollouts)
     ]
+
+
+def _check_frames(
+    rollouts: Sequence[Rollout],
+    names: Sequence[str],
+    frames: Sequence[Mapping[str, np.ndarray] | None] | None,
+    spec: FeatureSpec,
+) -> list[Mapping[str, np.ndarray] | None]:
+    """Pre-rendered frames must be every export camera at every step, at the image size."""
+    if frames is None:
+        return [None] * len(rollouts)
+    if len(frames) != len(rollouts):
+        raise ExportError(f"got frames for {len(frames)} rollouts, exporting {len(rollouts)}")
+    width, height = spec.image_size
+    problems = []
+    for rollout, name, given in zip(rollouts, names, frames, strict=True):
+        if given is None:
+            continue
+        if set(given) != set(spec.cameras):
+            problems.append(f"{name}: frames for {sorted(given)}, cameras {list(spec.cameras)}")
+            continue
+        want = (rollout.num_steps, height, width, 3)
+        for camera, array in given.items():
+            if array.shape != want or array.dtype != np.uint8:
+                problems.append(
+                    f"{name}: {camera} frames are {array.dtype} {array.shape}, need uint8 {want}"
+                )
+    if problems:
+        raise ExportError("cannot export the rendered frames: " + "; ".join(problems))
+    return list(frames)
 
 
 def _env_key(rollout: Rollout) -> str:

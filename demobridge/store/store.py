@@ -212,6 +212,7 @@ class Store:
     ) -> int:
         """Record a demo file (its sha256 is read now); the same name again returns its id,
         unless the file changed, which is an error (runs of the old file would be wrong)."""
+        path = Path(path).resolve()
         sha = file_sha256(path)
         with self._tx() as c:
             row = c.execute(
@@ -246,9 +247,15 @@ class Store:
 
     # ---------------------------------------------------------------- runs
     def add_run(
-        self, demo_id: int, kind: str, seed: int, config: dict[str, Any]
+        self,
+        demo_id: int,
+        kind: str,
+        seed: int,
+        config: dict[str, Any],
+        run_dir: Path | None = None,
     ) -> tuple[int, bool]:
-        """The run of ``demo_id`` with this kind, seed and config: (id, newly created)."""
+        """The run of ``demo_id`` with this kind, seed and config: (id, newly created). Its
+        folder is ``runs/<id>`` in the project unless ``run_dir`` is given."""
         if kind not in RUN_KINDS:
             raise StoreError(f"unknown run kind {kind!r}; valid: {', '.join(RUN_KINDS)}")
         digest = config_hash(config)
