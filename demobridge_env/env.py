@@ -14,11 +14,16 @@ default), joint-target deltas (``joint_delta``) or a TCP pose delta solved by di
 
 The reward (``rewards.py``) is the 0/1 success (``reward_type="sparse"``, the default) or a
 staged dense reward in [0, 1] (``"dense"``), its stages in ``info["reward_terms"]``.
+
+``static_object_poses`` (name -> 7-vector) moves the task's static objects and
+``extra_objects`` (scene-file object mappings or ``ObjectSpec``s) adds objects, e.g.
+distractors, to the task's scene (``demobridge_env.scene.edits``); graspable objects are
+placed at reset (option ``object_poses``).
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -42,6 +47,7 @@ from demobridge_env.rendering import LazyRenderer
 from demobridge_env.robot import panda_constants as pc
 from demobridge_env.robot.panda import WRIST_CAMERA
 from demobridge_env.scene.compiler import compile_scene
+from demobridge_env.scene.edits import ExtraObject, PoseLike, edit_scene
 from demobridge_env.scene_view import SceneView
 from demobridge_env.task import Task
 
@@ -88,6 +94,8 @@ class DemoBridgeEnv(gym.Env[dict[str, Any], NDArray[np.float32]]):
         reward_type: str = "sparse",
         width: int | None = None,
         height: int | None = None,
+        static_object_poses: Mapping[str, PoseLike] | None = None,
+        extra_objects: Sequence[ExtraObject] | None = None,
     ) -> None:
         """``image_size`` (width, height) sizes the pixel observations; ``width`` and
         ``height`` (as in Gymnasium's MuJoCo envs) size ``render()`` and, without an
@@ -106,6 +114,8 @@ class DemoBridgeEnv(gym.Env[dict[str, Any], NDArray[np.float32]]):
             reward_type=reward_type,
             width=width,
             height=height,
+            static_object_poses=static_object_poses,
+            extra_objects=extra_objects,
         )
         if obs_type not in OBS_TYPES:
             raise DemoBridgeError(f"obs_type must be one of {OBS_TYPES}, got {obs_type!r}")
@@ -136,7 +146,7 @@ class DemoBridgeEnv(gym.Env[dict[str, Any], NDArray[np.float32]]):
         self.reward_type = reward_type
         self.normalize_actions = normalize_actions
 
-        self.compiled = compile_scene(task.scene())
+        self.compiled = compile_scene(edit_scene(task.scene(), static_object_poses, extra_objects))
         self.model = self.compiled.model
         self.data = mujoco.MjData(self.model)
         self.view = SceneView(self.compiled, self.data)
