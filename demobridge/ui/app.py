@@ -1,0 +1,199 @@
+"""The web app: Starlette routes over the store, the run folders and the workers.
+
+:func:`create_app` builds it for one project folder. Pages are static HTML files
+(``demobridge/ui/static``) whose scripts call the JSON API; the read routes live in
+:mod:`demobridge.ui.routes_read`, the actions (each a worker job) in
+:mod:`demobridge.ui.routes_actions`. The app holds only the job table and the segmentation
+workers; every request opens the store read-only and reads what it shows from disk.
+
+Safety: state-changing requests need the ``X-DemoBridge`` header, which a page on another
+site cannot send without a CORS preflight this server never grants; the ``Host`` header must
+name this machine (no DNS rebinding); bodies are capped.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+from collections.abc import AsyncIterator, Awaitable, Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from starlette.applications import Starlette
+from starlette.exceptions import HTTPException
+from starlette.middleware import Middleware
+from starlette.middleware.trustedhost import TrustedHostMiddleware
+from starlette.requests import Request
+from starlette.responses import FileResponse, JSONResponse, Response
+from starlette.routing import BaseRoute, Mount, Route
+from starlette.staticfiles import StaticFiles
+from starlette.types import ASGIApp, Receive, Scope, Send
+
+from demobridge.store import Store, StoreError
+from demobridge.ui.jobs import JobRunner
+from demobridge.ui.paths import PathRefused
+from demobridge.ui.recordings import UploadTooLarge
+from demobridge.ui.segment import MaskWorkers, SegmentError
+from demobridge_env.errors import DemoBridgeError
+
+STATIC = Path(__file__).with_name("static")
+PAGES = {
+    "/": "scenes.html",
+    "/runs": "runs.html",
+    "/runs/{run_id:int}": "run.html",
+    "/demos/{demo_id:int}": "demo.html",
+    "/datasets": "datasets.html",
+    "/datasets/{dataset_id:int}": "datasets.html",
+    "/prompt": "prompt.html",
+    "/prompt/{name}": "prompt.html",
+}
+ACTION_HEADER = "x-demobridge"
+MAX_JSON_BYTES = 1 << 20
+LOCAL_HOSTS = ["127.0.0.1", "localhost", "::1", "[::1]", "testserver"]
+
+
+@dataclass
+class UIContext:
+    root: Path  # the project folder
+    jobs: JobRunner
+    masks: MaskWorkers
+    max_upload_bytes: int
+
+    def store(self) -> Store:
+        from demobridge.ui.data import open_read
+
+        return open_read(self.root)
+
+
+def ctx(request: Request) -> UIContext:
+    context: UIContext = request.app.state.ctx
+    return context
+
+
+def clean(value: Any) -> Any:
+    """``value`` with NaN and infinities as None (JSON has neither)."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {str(k): clean(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [clean(v) for v in value]
+    return value
+
+
+def reply(content: Any, status_code: int = 200) -> JSONResponse:
+    return JSONResponse(clean(content), status_code=status_code)
+
+
+async def read_json(request: Request) -> dict[str, Any]:
+    size = 0
+    body = bytearray()
+    async for chunk in request.stream():
+        size += len(chunk)
+        if size > MAX_JSON_BYTES:
+            raise HTTPException(413, f"a JSON body is at most {MAX_JSON_BYTES} bytes")
+        body += chunk
+    if not body:
+        return {}
+    try:
+        data = json.loads(body)
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise HTTPException(400, f"the body is not JSON: {exc}") from None
+    if not isinstance(data, dict):
+        raise HTTPException(400, "the body must be a JSON object")
+    return data
+
+
+def page(name: str) -> Callable[[Request], Awaitable[Response]]:
+    async def serve(request: Request) -> Response:
+        return FileResponse(STATIC / name, media_type="text/html")
+
+    return serve
+
+
+class ActionGuard:
+    """Refuse a state-changing request that lacks the action header (cross-site forms)."""
+
+    def __init__(self, app: ASGIApp) -> None:
+        self.app = app
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] == "http" and scope["method"] not in ("GET", "HEAD", "OPTIONS"):
+            headers = dict(scope["headers"])
+            if headers.get(ACTION_HEADER.encode()) != b"1":
+                message = f"actions need the {ACTION_HEADER} header (the UI's own pages send it)"
+                response = JSONResponse({"error": message}, status_code=403)
+                await response(scope, receive, send)
+                return
+        await self.app(scope, receive, send)
+
+
+async def _refused(request: Request, exc: Exception) -> Response:
+    return reply({"error": str(exc)}, 403)
+
+
+async def _too_large(request: Request, exc: Exception) -> Response:
+    return reply({"error": str(exc)}, 413)
+
+
+async def _missing(request: Request, exc: Exception) -> Response:
+    return reply({"error": f"not found: {exc}"}, 404)
+
+
+async def _bad(request: Request, exc: Exception) -> Response:
+    status = 404 if isinstance(exc, StoreError) and str(exc).startswith("no ") else 400
+    if isinstance(exc, SegmentError):
+        status = 502
+    return reply({"error": str(exc)}, status)
+
+
+async def _http(request: Request, exc: Exception) -> Response:
+    if not isinstance(exc, HTTPException):
+        raise exc
+    return reply({"error": exc.detail}, exc.status_code)
+
+
+def create_app(
+    root: Path,
+    *,
+    max_upload_mb: float = 512.0,
+    parallel: int = 1,
+    allowed_hosts: list[str] | None = None,
+) -> Starlette:
+    """The UI of the project store at ``root`` (opened once here to check it)."""
+    from demobridge.ui import routes_actions, routes_read
+
+    root = Path(root).resolve()
+    Store.open(root).close()  # refuses a non-store folder or a newer schema now, not per page
+    context = UIContext(
+        root, JobRunner(root, parallel), MaskWorkers(root), int(max_upload_mb * 2**20)
+    )
+
+    @contextlib.asynccontextmanager
+    async def lifespan(app: Starlette) -> AsyncIterator[None]:
+        yield
+        context.jobs.close()
+        context.masks.close()
+
+    routes: list[BaseRoute] = [Route(path, page(name)) for path, name in PAGES.items()]
+    routes += routes_read.routes() + routes_actions.routes()
+    routes.append(Mount("/static", StaticFiles(directory=STATIC), name="static"))
+    app = Starlette(
+        routes=routes,
+        middleware=[
+            Middleware(TrustedHostMiddleware, allowed_hosts=allowed_hosts or LOCAL_HOSTS),
+            Middleware(ActionGuard),
+        ],
+        exception_handlers={
+            UploadTooLarge: _too_large,
+            PathRefused: _refused,
+            FileNotFoundError: _missing,
+            DemoBridgeError: _bad,
+            HTTPException: _http,
+        },
+        lifespan=lifespan,
+    )
+    app.state.ctx = context
+    return app

@@ -1,0 +1,230 @@
+"""Workers: every action of the UI runs a ``demobridge`` command in a subprocess.
+
+A :class:`Job` is one or more command lines (``python -m demobridge ...`` with an argv list,
+never a shell string) run one after another; it stops at the first that fails. While one
+runs, its stdout and stderr are read as they come and cut at ``\\n`` and ``\\r`` (tqdm redraws
+its bar with ``\\r``), so the page can show the progress bar and the log live. Each job
+keeps its last :data:`MAX_EVENTS` lines; what a step printed on stdout is kept whole for
+reading its result (``--json``). At most ``parallel`` jobs run at once; the rest wait.
+"""
+
+from __future__ import annotations
+
+import itertools
+import os
+import re
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO, Any, Literal
+
+MAX_EVENTS = 2000
+MAX_STDOUT_CHARS = 1 << 20
+_CUT = re.compile(r"[\r\n]")
+Status = Literal["queued", "running", "done", "failed", "cancelled"]
+
+
+def demobridge_argv(*args: str) -> list[str]:
+    """The command line that runs ``demobridge ARGS`` with this interpreter."""
+    return [sys.executable, "-m", "demobridge", *args]
+
+
+@dataclass
+class Job:
+    id: int
+    title: str
+    steps: list[list[str]]
+    status: Status = "queued"
+    returncode: int | None = None
+    step: int = 0
+    events: list[dict[str, Any]] = field(default_factory=list)
+    first_event: int = 0  # the index of events[0] (older ones were dropped)
+    stdout: list[str] = field(default_factory=list)  # per step
+    created: float = field(default_factory=time.time)
+    finished: float | None = None
+    proc: subprocess.Popen[bytes] | None = None
+    on_done: Callable[[Job], None] | None = None
+    ok_codes: tuple[int, ...] = (0,)  # exit codes that mean the job did its work
+    lock: threading.Lock = field(default_factory=threading.Lock)
+
+    def add(self, kind: str, text: str) -> None:
+        with self.lock:
+            self.events.append({"kind": kind, "text": text[:2000]})
+            if len(self.events) > MAX_EVENTS:
+                drop = len(self.events) - MAX_EVENTS
+                del self.events[:drop]
+                self.first_event += drop
+
+    def snapshot(self, since: int = 0) -> dict[str, Any]:
+        """The job's state and its events from index ``since`` on."""
+        with self.lock:
+            start = max(since - self.first_event, 0)
+            events = self.events[start:]
+            return {
+                "id": self.id,
+                "title": self.title,
+                "status": self.status,
+                "returncode": self.returncode,
+                "step": self.step,
+                "steps": len(self.steps),
+                "commands": [" ".join(s[2:]) for s in self.steps],
+                "events": events,
+                "next": self.first_event + start + len(events),
+                "created": self.created,
+                "finished": self.finished,
+                "result": self.stdout[-1] if self.stdout and self.status == "done" else None,
+            }
+
+    @property
+    def over(self) -> bool:
+        return self.status in ("done", "failed", "cancelled")
+
+
+class JobRunner:
+    """Starts jobs in background threads; ``parallel`` of them run at a time."""
+
+    def __init__(self, cwd: Path, parallel: int = 1, env: dict[str, str] | None = None) -> None:
+        self.cwd = cwd
+        self.jobs: dict[int, Job] = {}
+        self._ids = itertools.count(1)
+        self._slots = threading.Semaphore(parallel)
+        self._env = {**os.environ, "PYTHONUNBUFFERED": "1", **(env or {})}
+        self._env.setdefault("MUJOCO_GL", "egl")
+        self._closed = False
+
+    def start(
+        self,
+        title: str,
+        steps: Sequence[list[str]],
+        on_done: Callable[[Job], None] | None = None,
+        ok_codes: tuple[int, ...] = (0,),
+    ) -> Job:
+        if not steps or any(not isinstance(a, str) for s in steps for a in s):
+            raise ValueError("a job is a non-empty list of argv lists of strings")
+        job = Job(
+            next(self._ids), title, [list(s) for s in steps], on_done=on_done, ok_codes=ok_codes
+        )
+        self.jobs[job.id] = job
+        threading.Thread(target=self._run, args=(job,), daemon=True, name=f"job-{job.id}").start()
+        return job
+
+    def get(self, job_id: int) -> Job | None:
+        return self.jobs.get(job_id)
+
+    def all(self) -> list[Job]:
+        return sorted(self.jobs.values(), key=lambda j: j.id, reverse=True)
+
+    def cancel(self, job_id: int) -> bool:
+        job = self.jobs.get(job_id)
+        if job is None or job.over:
+            return False
+        with job.lock:
+            job.status = "cancelled"
+            proc = job.proc
+        if proc is not None and proc.poll() is None:
+            proc.terminate()
+        return True
+
+    def close(self) -> None:
+        """Stop every running job (the server is shutting down)."""
+        self._closed = True
+        for job in list(self.jobs.values()):
+            self.cancel(job.id)
+        for job in list(self.jobs.values()):
+            if job.proc is not None:
+                try:
+                    job.proc.wait(timeout=5)
+                except subprocess.TimeoutExpired:
+                    job.proc.kill()
+
+    def wait(self, job_id: int, timeout_s: float) -> Job:
+        """Block until the job is over (for tests and scripts)."""
+        job = self.jobs[job_id]
+        deadline = time.monotonic() + timeout_s
+        while not job.over:
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"job {job_id} ({job.title}) still {job.status}")
+            time.sleep(0.05)
+        return job
+
+    # ------------------------------------------------------------------ the worker thread
+    def _run(self, job: Job) -> None:
+        with self._slots:
+            for k, argv in enumerate(job.steps):
+                if job.status == "cancelled" or self._closed:
+                    break
+                with job.lock:
+                    job.status, job.step = "running", k
+                job.add("command", " ".join(argv[2:]))
+                code = self._run_step(job, argv)
+                with job.lock:
+                    job.returncode = code
+                if code not in job.ok_codes:
+                    break
+            with job.lock:
+                if job.status != "cancelled":
+                    job.status = "done" if job.returncode in job.ok_codes else "failed"
+                job.finished = time.time()
+        if job.on_done is not None and job.status == "done":
+            try:
+                job.on_done(job)
+            except Exception as exc:  # report on the page; the server keeps serving
+                job.add("line", f"after the job: {type(exc).__name__}: {exc}")
+                with job.lock:
+                    job.status = "failed"
+
+    def _run_step(self, job: Job, argv: list[str]) -> int:
+        try:
+            proc = subprocess.Popen(
+                argv,
+                cwd=self.cwd,
+                env=self._env,
+                stdin=subprocess.DEVNULL,
+                stdout=subprocess.PIPE,
+                stderr=subprocess.PIPE,
+            )
+        except OSError as exc:
+            job.add("line", f"could not start {argv[0]}: {exc}")
+            return 127
+        with job.lock:
+            job.proc = proc
+        out: list[str] = []
+        if proc.stdout is None or proc.stderr is None:  # cannot happen with PIPE
+            raise RuntimeError("the worker's output pipes are missing")
+        readers = [
+            threading.Thread(target=_pump, args=(proc.stdout, job, out), daemon=True),
+            threading.Thread(target=_pump, args=(proc.stderr, job, None), daemon=True),
+        ]
+        for r in readers:
+            r.start()
+        code = proc.wait()
+        for r in readers:
+            r.join(timeout=5)
+        job.stdout.append("".join(out)[-MAX_STDOUT_CHARS:])
+        return code
+
+
+def _pump(stream: IO[bytes], job: Job, keep: list[str] | None) -> None:
+    """Read ``stream`` as it comes. A piece of text after a ``\\r`` is a progress update
+    (tqdm redraws its bar as ``\\r<bar>``); after a ``\\n`` or at the start, a log line."""
+    pending, after = "", "\n"
+    read = getattr(stream, "read1", stream.read)
+    while True:
+        chunk = read(4096)
+        if not chunk:
+            break
+        text = chunk.decode("utf-8", "replace")
+        if keep is not None:
+            keep.append(text)
+        pending += text
+        while (m := _CUT.search(pending)) is not None:
+            piece, sep, pending = pending[: m.start()], m.group(), pending[m.end() :]
+            if piece.strip():
+                job.add("progress" if after == "\r" else "line", piece.rstrip())
+            after = sep
+    if pending.strip():
+        job.add("progress" if after == "\r" else "line", pending.rstrip())
