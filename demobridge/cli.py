@@ -33,6 +33,17 @@ def _cmd_bench_env(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_bench_generate(args: argparse.Namespace) -> int:
+    from demobridge.bench_generate import bench_generate, format_bench
+
+    report = bench_generate(
+        args.demos, args.workers, task=args.task, seed=args.seed, cameras=tuple(args.cameras),
+        image_size=args.image_size, ray_address=args.ray_address,
+    )  # fmt: skip
+    print(json.dumps(report, allow_nan=False) if args.json else format_bench(report))
+    return 0
+
+
 def _cmd_bench_planner_speed(args: argparse.Namespace) -> int:
     from retarget.bench.speed import format_speed_report, run_speed_bench
 
@@ -134,7 +145,14 @@ def _cmd_bench_tasks(args: argparse.Namespace) -> int:
     if args.demos < 1:
         raise DemoBridgeError(f"--demos must be >= 1, got {args.demos}")
     with _progress(len(tasks) * len(methods) * args.demos, "bench tasks", "rollout") as step:
-        results = run_task_bench(tasks, methods, args.demos, args.seed, progress=step)
+        if args.workers > 1 or args.ray_address:
+            from demobridge.engine.bench_jobs import run_task_bench_parallel
+
+            results = run_task_bench_parallel(
+                tasks, methods, args.demos, args.seed, args.workers, args.ray_address, step
+            )
+        else:
+            results = run_task_bench(tasks, methods, args.demos, args.seed, progress=step)
     summary = json_summary(results, args.seed)
     if args.out:
         _save_results(args.out, summary, [r.__dict__ for r in results])
@@ -421,6 +439,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--out", type=A.out_dir, default=None, help="folder for results.json and the plot"
     )
     btasks.add_argument("--json", action="store_true", help="print the aggregate as JSON")
+    btasks.add_argument("--workers", type=A.workers, default=1, help="parallel workers (Ray)")
+    btasks.add_argument("--ray-address", default=None, help="join this Ray cluster (HOST:PORT)")
     btasks.set_defaults(func=_cmd_bench_tasks)
     bdemos = bench_sub.add_parser(
         "demos", help="open-world retargeting on synthetic real-track patterns (demo goals)"
@@ -459,6 +479,18 @@ def build_parser() -> argparse.ArgumentParser:
     )
     bspeed.add_argument("--json", action="store_true", help="print the figures as JSON")
     bspeed.set_defaults(func=_cmd_bench_planner_speed)
+    bgen = bench_sub.add_parser(
+        "generate", help="validated episodes/h and exported frames/s, 1 worker vs W workers"
+    )
+    bgen.add_argument("--demos", type=A.count, default=10)
+    bgen.add_argument("--workers", type=A.workers, default=2)
+    bgen.add_argument("--task", default="mug_on_plate")
+    bgen.add_argument("--seed", type=A.seed, default=0)
+    bgen.add_argument("--cameras", type=A.cameras, default=["front", "stereo_left"])
+    bgen.add_argument("--image-size", type=A.image_size, default=224)
+    bgen.add_argument("--ray-address", default=None, help="run the W workers on this cluster")
+    bgen.add_argument("--json", action="store_true", help="print the figures as JSON")
+    bgen.set_defaults(func=_cmd_bench_generate)
     from demobridge.store_cli import register as register_store
 
     register_store(sub)
@@ -468,6 +500,9 @@ def build_parser() -> argparse.ArgumentParser:
     from demobridge.perceive import register as register_perceive
 
     register_perceive(sub)
+    from demobridge.ui import register as register_ui
+
+    register_ui(sub)
     return parser
 
 

@@ -20,7 +20,7 @@ import socket
 import time
 from collections import OrderedDict
 from dataclasses import dataclass, field
-from typing import Any, cast
+from typing import Any, Protocol, cast
 
 import numpy as np
 
@@ -56,6 +56,14 @@ class Job:
         """Jobs with the same key share a service (one compiled planner)."""
         return json.dumps([self.env_id, self.env_kwargs, self.config], sort_keys=True, default=str)
 
+    @property
+    def single_use(self) -> bool:
+        """An open-world scene job's env has this demo's own goal: its service is not kept."""
+        return self.env_id == SCENE_ENV_ID and "demo" in self.env_kwargs
+
+    def make_service(self) -> SceneService:
+        return SceneService(self.env_id, self.env_kwargs, self.config)
+
 
 @dataclass
 class JobResult:
@@ -64,6 +72,7 @@ class JobResult:
     frames: dict[str, np.ndarray] = field(default_factory=dict)  # camera -> (T, H, W, 3) uint8
     times_s: dict[str, float] = field(default_factory=dict)  # planning, physics, rendering
     worker: str = ""
+    value: Any = None  # what a job that is not a retarget run returns (a benchmark row)
     error: str | None = None  # bad input for this job (the batch goes on)
     lost: bool = False  # the worker died and Ray's retries ran out (retry the run later)
 
@@ -152,20 +161,27 @@ class SceneService:
         self._render.clear()
 
 
+class Service(Protocol):
+    def run(self, job: Any) -> JobResult: ...
+
+    def close(self) -> None: ...
+
+
 class ServiceCache:
     """A worker's services, one per scene key, the least recently used closed past a bound.
-    Open-world scene jobs (``Scene-v0`` with a per-demo goal) get a service of their own."""
+    A job brings the recipe for its service (``make_service``); single-use jobs (an
+    open-world scene with a per-demo goal) get a service of their own."""
 
     def __init__(self, capacity: int = MAX_SCENES_PER_WORKER) -> None:
         self.capacity = capacity
-        self._services: OrderedDict[str, SceneService] = OrderedDict()
+        self._services: OrderedDict[str, Service] = OrderedDict()
         self.built = 0  # how many services this worker compiled
 
-    def run(self, job: Job) -> JobResult:
+    def run(self, job: Any) -> JobResult:
         key = job.scene_key
         service = self._services.pop(key, None)
         if service is None:
-            service = SceneService(job.env_id, job.env_kwargs, job.config)
+            service = job.make_service()
             self.built += 1
         self._services[key] = service
         while len(self._services) > self.capacity:
@@ -174,7 +190,7 @@ class ServiceCache:
         try:
             return service.run(job)
         finally:
-            if job.env_id == SCENE_ENV_ID and "demo" in job.env_kwargs:
+            if job.single_use:
                 self._services.pop(key, None)
                 service.close()
 
