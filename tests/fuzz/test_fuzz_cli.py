@@ -26,7 +26,7 @@ COMMANDS = (
     ["demo"], ["retarget"], ["generate"], ["synth"], ["envs"], ["export", "lerobot"],
     ["bench", "env"], ["bench", "planner"], ["bench", "planner-speed"], ["bench", "tasks"],
     ["bench", "demos"], ["bench", "export"], ["bench", "mbm"], ["view"], ["perceive"],
-    ["calibrate"], [],
+    ["calibrate"], ["ui"], [],
 )  # fmt: skip
 FLAGS = (
     "--out", "--seed", "--task", "--scene", "--demo", "--demos", "--root", "--repo-id",
@@ -38,7 +38,8 @@ FLAGS = (
     "--problems", "--per-scenario", "--scenarios", "--robot-meshes", "--left", "--right",
     "--calib", "--prompts", "--prompt", "--object", "--robot-base", "--no-cache", "--config",
     "--fps", "--geometry", "--hands-backend", "--hands-option", "--no-overlay",
-    "--reference-frame", "--board", "--square-mm",
+    "--reference-frame", "--board", "--square-mm", "--store", "--port", "--host",
+    "--max-upload-mb", "--parallel",
 )  # fmt: skip
 REPO = Path(__file__).resolve().parents[2]
 VALUES = (
@@ -46,7 +47,7 @@ VALUES = (
     "mug_on_plate", "auto", "scene", "front", "a/b", "max_frames=3", "bogus=1", "x=",
     "demobridge/MugOnPlate-v0", "nope", "os:system", "multi", "/dev/null", "/dev/zero",
     "joint_delta", "ee_delta_pose", "runs/none", "9x6", "0x0", "mug=/dev/null", "cage,box",
-    "mug=box:1,2,3,4", "mug=click:5,5", "0,0,0", "left*.jpg",
+    "mug=box:1,2,3,4", "mug=click:5,5", "0,0,0", "left*.jpg", "8000", "65536", "0.0.0.0",
     "/nonexistent/dir/x", "/", str(REPO / "README.md"), str(REPO / "assets"),
     "x" * 300, "é", "../../../../etc/passwd", "--", "-",
 )  # fmt: skip

@@ -142,3 +142,9 @@ def ui_store(tmp_path: Path) -> Path:
 def truth_box() -> tuple[int, int, int, int]:
     """The box's pixels in the recording ``rec1``: x0, y0, x1, y1 (exclusive ends)."""
     return BOX
+
+
+@pytest.fixture
+def recording_writer():  # type: ignore[no-untyped-def]
+    """:func:`write_recording`, for tests that build their own store."""
+    return write_recording

@@ -78,6 +78,7 @@ async function promptCard(rec) {
         el("td", {}, el("button", { class: "plain", onclick: () => { delete prompts[name]; refresh(); } }, "remove")))));
   };
   const ask = async (name, prompt) => {
+    const isNew = !(name in prompts);
     prompts[name] = { ...prompt };
     refresh();
     try {
@@ -86,8 +87,7 @@ async function promptCard(rec) {
       message.textContent = `${name}: ${answer.pixels} px mask in ${answer.time_s} s`;
     } catch (error) { prompts[name].error = error.message; }
     refresh();
-    const n = Object.keys(prompts).length + 1;
-    objectName.value = `object${n}`;
+    if (isNew) objectName.value = `object${Object.keys(prompts).length + 1}`;
   };
   let start = null;
   image.addEventListener("mousedown", (e) => { e.preventDefault(); start = toPixel(e); });
@@ -104,8 +104,8 @@ async function promptCard(rec) {
     message.textContent = "computing the reference frame's depth and table…";
     try {
       const info = await DB.post(`/api/recordings/${rec.name}/reference?frame=${Number(frame.value)}`);
-      image.src = `${info.image}?v=${Date.now()}`;
       image.onload = refresh;
+      image.src = `${info.image}?v=${Date.now()}`;
       message.textContent = `frame ${info.frame} of ${info.frames}, ${info.width}x${info.height} px: click an object, or drag a box around it`;
     } catch (error) { message.textContent = error.message; }
   };

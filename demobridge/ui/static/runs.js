@@ -15,7 +15,7 @@ async function load() {
     table.replaceChildren(
       el("tr", {}, ["run", "scene", "demo", "kind", "seed", "status", "stage", "attempts", "time (s)", "failure"]
         .map((h) => el("th", {}, h))),
-      runs.reverse().map((r) => el("tr", { "data-run": r.id },
+      ...runs.reverse().map((r) => el("tr", { "data-run": r.id },
         el("td", {}, DB.runLink(r.id)), el("td", {}, r.scene),
         el("td", {}, el("a", { href: `/demos/${r.demo_id}` }, r.demo)), el("td", {}, r.kind),
         el("td", {}, r.seed), el("td", {}, DB.badge(r.status), r.rejected ? [" ", DB.badge("rejected")] : null),
