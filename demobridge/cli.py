@@ -117,10 +117,22 @@ def _cmd_retarget(args: argparse.Namespace) -> int:
             args.task, Path(args.demo), Path(args.out), seed=args.seed,
             video=not args.no_video, timeout_s=args.timeout,
         )  # fmt: skip
+    from demobridge.store_cli import open_store, record_retarget
+
+    store = open_store(args.store, required=False)
+    run_id = None
+    if store is not None:
+        from demobridge.engine.jobs import default_config
+
+        with store:
+            run_id = record_retarget(store, args, result, default_config())
     if args.json:
-        print(json.dumps(result.report.json_summary(), allow_nan=False))
+        summary = result.report.json_summary()
+        print(json.dumps({**summary, **({"run_id": run_id} if run_id else {})}, allow_nan=False))
     else:
         print(result.report.summary())
+        if run_id is not None:
+            print(f"recorded as run {run_id} in the project store")
         print(
             f"wrote {files.rollout}, {files.trajectory}, {files.report}"
             + (f", {files.video}" if files.video else "")
@@ -346,6 +358,10 @@ def build_parser() -> argparse.ArgumentParser:
         help="refuse mesh paths outside the scene file's folder (for scenes you did not write)",
     )
     ret.add_argument("--no-video", action="store_true", help="skip rollout.mp4")
+    ret.add_argument(
+        "--store", type=A.in_dir, default=None,
+        help="record the run in this project store (default: the one holding the working dir)",
+    )  # fmt: skip
     ret.add_argument(
         "--timeout", type=A.seconds, default=None,
         help="give up after this many seconds of wall time (default: retarget_timeout_s)",

@@ -194,6 +194,30 @@ def _cmd_export(args: argparse.Namespace) -> int:
     return 0
 
 
+def record_retarget(
+    store: Store, args: argparse.Namespace, result: Any, config: dict[str, Any]
+) -> int:
+    """Record a ``demobridge retarget`` run (its folder is ``--out``) in the store."""
+    from demobridge.retarget_run import check_task
+    from tasks.registry import SCENE_ENV_ID
+
+    if args.task is not None:
+        scene_id = store.add_scene(args.task, check_task(args.task))
+    else:
+        spec = Path(args.scene).resolve()
+        scene_id = store.add_scene(spec.stem, SCENE_ENV_ID, str(spec))
+    demo = Path(args.demo).resolve()
+    demo_id = store.add_demo(scene_id, str(demo), "file", demo, source=str(demo))
+    run_id, _ = store.add_run(demo_id, "retarget", args.seed, config, run_dir=Path(args.out))
+    store.start_run(run_id, "cli")
+    report = result.report
+    store.finish_run(
+        run_id, "validated" if report.success else "failed", stage=report.stage,
+        failure=report.failure, attempts=len(report.attempts), times=dict(report.times_s),
+    )  # fmt: skip
+    return run_id
+
+
 def _path(text: str | None) -> Path | None:
     return Path(text) if text else None
 

@@ -273,10 +273,8 @@ class Store:
                 (demo_id, kind, seed, digest, json.dumps(config, default=str), time.time()),
             )
             run_id = int(cur.lastrowid or 0)
-            c.execute(
-                "UPDATE runs SET run_dir = ? WHERE id = ?",
-                (str(self.runs_dir / f"{run_id:06d}"), run_id),
-            )
+            folder = Path(run_dir).resolve() if run_dir else self.runs_dir / f"{run_id:06d}"
+            c.execute("UPDATE runs SET run_dir = ? WHERE id = ?", (str(folder), run_id))
             return run_id, True
 
     def start_run(self, run_id: int, worker: str = "") -> None:

@@ -129,3 +129,25 @@ def test_a_dataset_missing_on_disk_is_refused(tmp_path: Path, capsys) -> None:
     code = main(["store", "export", "--store", str(project), "--root", str(tmp_path / "gone")])
     assert code == 2
     assert "missing on disk" in capsys.readouterr().err
+
+
+def test_retarget_records_its_run_and_rerun_makes_a_new_one(tmp_path: Path, capsys) -> None:
+    project = tmp_path / "p"
+    Store.init(project).close()
+    demo = Path(__file__).resolve().parents[2] / "assets" / "demos" / "mug_on_plate_synthetic_seed0.npz"
+    out = tmp_path / "run"
+    args = ["retarget", "--task", "mug_on_plate", "--demo", str(demo), "--out", str(out),
+            "--store", str(project), "--no-video", "--json"]  # fmt: skip
+    assert main(args) == 0
+    first = json.loads(capsys.readouterr().out)["run_id"]
+    with Store.open(project) as store:
+        run = store.run(first)
+        assert (run.status, run.stage, Path(str(run.run_dir))) == ("validated", "place", out)
+    assert main(["store", "rerun", str(first), "--seed", "7", "--store", str(project),
+                 "--json"]) == 0  # fmt: skip
+    rerun = json.loads(capsys.readouterr().out)["runs"][0]
+    assert rerun["run_id"] != first and rerun["status"] == "validated"
+    with Store.open(project) as store:
+        again = store.run(rerun["run_id"])
+        assert again.seed == 7 and again.demo_id == run.demo_id
+        assert (Path(str(again.run_dir)) / "rollout.npz").is_file()
