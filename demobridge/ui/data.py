@@ -137,6 +137,21 @@ def _series(x: np.ndarray, valid: np.ndarray, idx: np.ndarray) -> list[float | N
     return [round(float(v), 4) if ok and np.isfinite(v) else None for v, ok in pairs]
 
 
+def demo_files(row: Any) -> dict[str, Path]:
+    """The perception outputs (:data:`DEMO_FILES`) beside a demo's file, or beside the file
+    it was registered from (``store add-demo`` copies a demo into ``demos/``)."""
+    folders = [Path(row["path"]).parent]
+    source = row["source"]
+    if source and Path(source).is_file():
+        folders.append(Path(source).parent)
+    found: dict[str, Path] = {}
+    for folder in folders:
+        for name in DEMO_FILES:
+            if name not in found and (folder / name).is_file():
+                found[name] = folder
+    return found
+
+
 def demo_detail(store: Store, demo_id: int) -> dict[str, Any]:
     from demobridge_env.demo_io import load_demo
 
@@ -153,9 +168,7 @@ def demo_detail(store: Store, demo_id: int) -> dict[str, Any]:
         "path": str(path),
         "source": row["source"],
         "runs": [run_summary(r) for r in demo_runs],
-        "files": {
-            n: f"/files/demos/{demo_id}/{n}" for n in DEMO_FILES if (path.parent / n).is_file()
-        },
+        "files": {n: f"/files/demos/{demo_id}/{n}" for n in demo_files(row)},
     }
     demo = load_demo(path)
     idx = _thin(demo.num_frames)

@@ -1,7 +1,9 @@
 """Workers: every action of the UI runs a ``demobridge`` command in a subprocess.
 
 A :class:`Job` is one or more command lines (``python -m demobridge ...`` with an argv list,
-never a shell string) run one after another; it stops at the first that fails. While one
+never a shell string) run one after another; it stops at the first that fails. Between two
+commands a job may hold a :class:`Prepare` step: a quick file operation of the server's own
+(naming a perceived scene before it is registered), never a model. While one
 runs, its stdout and stderr are read as they come and cut at ``\\n`` and ``\\r`` (tqdm redraws
 its bar with ``\\r``), so the page can show the progress bar and the log live. Each job
 keeps its last :data:`MAX_EVENTS` lines; what a step printed on stdout is kept whole for
@@ -26,6 +28,18 @@ MAX_EVENTS = 2000
 MAX_STDOUT_CHARS = 1 << 20
 _CUT = re.compile(r"[\r\n]")
 Status = Literal["queued", "running", "done", "failed", "cancelled"]
+PREPARE_FAILED = 255
+
+
+@dataclass(frozen=True)
+class Prepare:
+    """A step run in the server's process between two commands."""
+
+    label: str
+    run: Callable[[], object]
+
+
+Step = list[str] | Prepare
 
 
 def demobridge_argv(*args: str) -> list[str]:
@@ -37,7 +51,7 @@ def demobridge_argv(*args: str) -> list[str]:
 class Job:
     id: int
     title: str
-    steps: list[list[str]]
+    steps: list[Step]
     status: Status = "queued"
     returncode: int | None = None
     step: int = 0
@@ -71,7 +85,7 @@ class Job:
                 "returncode": self.returncode,
                 "step": self.step,
                 "steps": len(self.steps),
-                "commands": [" ".join(s[2:]) for s in self.steps],
+                "commands": [_describe(s) for s in self.steps],
                 "events": events,
                 "next": self.first_event + start + len(events),
                 "created": self.created,
@@ -99,15 +113,15 @@ class JobRunner:
     def start(
         self,
         title: str,
-        steps: Sequence[list[str]],
+        steps: Sequence[Step],
         on_done: Callable[[Job], None] | None = None,
         ok_codes: tuple[int, ...] = (0,),
     ) -> Job:
-        if not steps or any(not isinstance(a, str) for s in steps for a in s):
-            raise ValueError("a job is a non-empty list of argv lists of strings")
-        job = Job(
-            next(self._ids), title, [list(s) for s in steps], on_done=on_done, ok_codes=ok_codes
-        )
+        if not steps or any(
+            not isinstance(s, Prepare) and any(not isinstance(a, str) for a in s) for s in steps
+        ):
+            raise ValueError("a job is a non-empty list of argv lists of strings (or Prepare)")
+        job = Job(next(self._ids), title, list(steps), on_done=on_done, ok_codes=ok_codes)
         self.jobs[job.id] = job
         threading.Thread(target=self._run, args=(job,), daemon=True, name=f"job-{job.id}").start()
         return job
@@ -154,13 +168,15 @@ class JobRunner:
     # ------------------------------------------------------------------ the worker thread
     def _run(self, job: Job) -> None:
         with self._slots:
-            for k, argv in enumerate(job.steps):
+            for k, step in enumerate(job.steps):
                 if job.status == "cancelled" or self._closed:
                     break
                 with job.lock:
                     job.status, job.step = "running", k
-                job.add("command", " ".join(argv[2:]))
-                code = self._run_step(job, argv)
+                job.add("command", _describe(step))
+                code = (
+                    _prepare(job, step) if isinstance(step, Prepare) else self._run_step(job, step)
+                )
                 with job.lock:
                     job.returncode = code
                 if code not in job.ok_codes:
@@ -206,6 +222,20 @@ class JobRunner:
             r.join(timeout=5)
         job.stdout.append("".join(out)[-MAX_STDOUT_CHARS:])
         return code
+
+
+def _describe(step: Step) -> str:
+    """A step as the page shows it: the command after ``python -m``, or the label."""
+    return step.label if isinstance(step, Prepare) else " ".join(step[2:])
+
+
+def _prepare(job: Job, step: Prepare) -> int:
+    try:
+        step.run()
+    except Exception as exc:  # the page shows why, and the job stops here
+        job.add("line", f"{step.label}: {type(exc).__name__}: {exc}")
+        return PREPARE_FAILED
+    return 0
 
 
 def _pump(stream: IO[bytes], job: Job, keep: list[str] | None) -> None:

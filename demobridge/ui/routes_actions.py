@@ -9,6 +9,8 @@ runs need to be shown (a rollout video for runs a batch recorded without one).
 from __future__ import annotations
 
 import json
+import shutil
+import time
 from pathlib import Path
 from typing import Any
 
@@ -20,7 +22,7 @@ from starlette.routing import BaseRoute, Route
 from demobridge.store import RunRow
 from demobridge.ui import actions
 from demobridge.ui.app import UIContext, ctx, read_json, reply
-from demobridge.ui.jobs import Job
+from demobridge.ui.jobs import Job, Prepare, Step
 from demobridge.ui.paths import PathRefused, check_name
 from demobridge.ui.recordings import (
     PERCEIVED,
@@ -270,12 +272,18 @@ async def prompts(request: Request) -> Response:
 
 
 async def perceive(request: Request) -> Response:
+    """``perceive`` the recording, then register its demo with a scene of its own: the scene
+    spec is renamed ``<recording>-<time>.yaml`` first, since the store names a scene after
+    its file (every perceive output is a ``scene.yaml``)."""
     c = ctx(request)
     rec = recording_dir(c.root, request.path_params["name"])
     out = rec / PERCEIVED
-    steps = [
+    name = f"{rec.name}-{time.strftime('%Y%m%d-%H%M%S')}"
+    spec = out / f"{name}.yaml"
+    steps: list[Step] = [
         actions.perceive(perceive_args(rec)),
-        actions.add_demo(c.root, out / "scene.yaml", out / "demo.npz", rec.name),
+        Prepare(f"name the scene {spec.name}", lambda: shutil.copyfile(out / "scene.yaml", spec)),
+        actions.add_demo(c.root, spec, out / "demo.npz", name),
     ]
     return _started(c.jobs.start(f"perceive recording {rec.name}", steps))
 

@@ -147,7 +147,10 @@ def demo_file(request: Request) -> Response:
         row = next((d for d in store.demos() if int(d["id"]) == demo_id), None)
     if row is None:
         raise StoreError(f"no demo {demo_id} in the store")
-    return _send(existing_file(Path(row["path"]).parent, name))
+    folder = data.demo_files(row).get(name)
+    if folder is None:
+        raise FileNotFoundError(f"demo {demo_id} has no {name}")
+    return _send(existing_file(folder, name))
 
 
 def routes() -> list[BaseRoute]:

@@ -153,6 +153,25 @@ def test_a_job_streams_progress_and_lines_and_reports_failure(tmp_path: Path) ->
     assert snap["next"] == len(done.events) and len(snap["events"]) == len(done.events) - 2
 
 
+def test_a_prepare_step_runs_between_commands_and_stops_the_job_when_it_fails(
+    tmp_path: Path,
+) -> None:
+    from demobridge.ui.jobs import Prepare
+
+    def boom() -> None:
+        raise OSError("disk full")
+
+    runner = JobRunner(tmp_path)
+    marker = tmp_path / "named.txt"
+    read = f"import pathlib; print(pathlib.Path({str(marker)!r}).read_text())"
+    check = [sys.executable, "-c", read]
+    ok = runner.start("chain", [Prepare("name it", lambda: marker.write_text("hi")), check])
+    assert runner.wait(ok.id, 30).status == "done" and ok.stdout == ["hi\n"]
+    bad = runner.start("chain", [Prepare("break", boom), check])
+    assert runner.wait(bad.id, 30).status == "failed" and bad.stdout == []
+    assert {"kind": "line", "text": "break: OSError: disk full"} in bad.events
+
+
 def test_a_click_on_the_reference_frame_gives_the_objects_mask(
     client: TestClient, truth_box: tuple[int, int, int, int]
 ) -> None:
@@ -193,6 +212,28 @@ def test_saved_prompts_load_in_perceive(client: TestClient, ui_store: Path) -> N
     assert response.status_code == 400 and "x0 < x1" in response.json()["error"]
     rec = client.get("/api/recordings/rec1").json()
     assert rec["prompts"]["frame"] == 1 and rec["left"] and rec["calib"]
+
+
+def test_perceive_needs_saved_prompts_first(client: TestClient) -> None:
+    response = client.post("/api/recordings/rec1/perceive", headers=ACTION)
+    assert response.status_code == 403 and "save the prompts first" in response.json()["error"]
+
+
+def test_a_demo_shows_the_perception_files_beside_the_file_it_was_registered_from(
+    client: TestClient, ui_store: Path
+) -> None:
+    import sqlite3
+
+    perceived = ui_store / "recordings" / "rec1" / "perceived"
+    perceived.mkdir()
+    (perceived / "demo.npz").write_bytes((ui_store / "demos" / "good.npz").read_bytes())
+    (perceived / "overlay.mp4").write_bytes(b"not really a video")
+    with sqlite3.connect(ui_store / "demobridge.db") as conn:
+        conn.execute("UPDATE demos SET source = ? WHERE id = 1", (str(perceived / "demo.npz"),))
+    files = client.get("/api/demos/1").json()["files"]
+    assert files == {"overlay.mp4": "/files/demos/1/overlay.mp4"}
+    assert client.get("/files/demos/1/overlay.mp4").content == b"not really a video"
+    assert client.get("/files/demos/2/overlay.mp4").status_code == 404
 
 
 def test_perceive_command_uses_library_meshes_only_when_every_object_has_one(

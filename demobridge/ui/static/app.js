@@ -83,7 +83,7 @@ DB.follow = function (job) {
       status.replaceChildren(DB.badge(snap.status));
       for (const event of snap.events) {
         if (event.kind === "progress") progress.textContent = event.text;
-        else log.textContent += `${event.kind === "command" ? "$ demobridge " : ""}${event.text}\n`;
+        else log.textContent += `${event.kind === "command" ? "▸ " : ""}${event.text}\n`;
       }
       log.scrollTop = log.scrollHeight;
       if (["done", "failed", "cancelled"].includes(snap.status)) {
