@@ -507,6 +507,9 @@ def build_parser() -> argparse.ArgumentParser:
     bgen.add_argument("--ray-address", default=None, help="run the W workers on this cluster")
     bgen.add_argument("--json", action="store_true", help="print the figures as JSON")
     bgen.set_defaults(func=_cmd_bench_generate)
+    from demobridge.augment_cli import register as register_augment
+
+    register_augment(sub, add_batch_args)
     from demobridge.store_cli import register as register_store
 
     register_store(sub)

@@ -74,7 +74,8 @@ class RayPool:
             check_address(address)
             ray.init(address=address, **kwargs)
         elif not ray.is_initialized():
-            ray.init(
+            ray.init(  # "local": a new instance, never a cluster `ray start` left running
+                address="local",
                 num_cpus=workers,
                 include_dashboard=False,
                 object_store_memory=OBJECT_STORE_BYTES,

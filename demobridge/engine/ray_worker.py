@@ -20,9 +20,19 @@ class Worker:
 
     def run(self, job: Job) -> JobResult:
         self.jobs += 1
-        return self.cache.run(job)
+        result = self.cache.run(job)
+        result.worker = self.name()
+        return result
+
+    @staticmethod
+    def name() -> str:
+        """host:pid and the Ray node, so a cluster's store says where each run ran."""
+        import ray
+
+        node = ray.get_runtime_context().get_node_id()[:12]
+        return f"{worker_name()}@node:{node}"
 
     def info(self) -> dict[str, object]:
         """Who this worker is and what it holds (the driver's scene affinity reads it)."""
-        return {"worker": worker_name(), "pid": os.getpid(), "services_built": self.cache.built,
+        return {"worker": self.name(), "pid": os.getpid(), "services_built": self.cache.built,
                 "jobs": self.jobs}  # fmt: skip
