@@ -26,7 +26,9 @@ COMMANDS = (
     ["demo"], ["retarget"], ["generate"], ["synth"], ["envs"], ["export", "lerobot"],
     ["bench", "env"], ["bench", "planner"], ["bench", "planner-speed"], ["bench", "tasks"],
     ["bench", "demos"], ["bench", "export"], ["bench", "mbm"], ["view"], ["perceive"],
-    ["calibrate"], ["ui"], [],
+    ["calibrate"], ["ui"], ["augment"], ["bench", "generate"], ["store", "init"],
+    ["store", "list"], ["store", "show"], ["store", "reject"], ["store", "add-demo"],
+    ["store", "rerun"], ["store", "retry-failed"], ["store", "export"], ["store"], [],
 )  # fmt: skip
 FLAGS = (
     "--out", "--seed", "--task", "--scene", "--demo", "--demos", "--root", "--repo-id",
@@ -39,7 +41,9 @@ FLAGS = (
     "--calib", "--prompts", "--prompt", "--object", "--robot-base", "--no-cache", "--config",
     "--fps", "--geometry", "--hands-backend", "--hands-option", "--no-overlay",
     "--reference-frame", "--board", "--square-mm", "--store", "--port", "--host",
-    "--max-upload-mb", "--parallel",
+    "--max-upload-mb", "--parallel", "--workers", "--ray-address", "--variants",
+    "--move-support", "--distractors", "--distractor-meshes", "--yaw-deg", "--status",
+    "--undo", "--name", "--planner-config", "--coordinator-config",
 )  # fmt: skip
 REPO = Path(__file__).resolve().parents[2]
 VALUES = (
@@ -49,7 +53,8 @@ VALUES = (
     "joint_delta", "ee_delta_pose", "runs/none", "9x6", "0x0", "mug=/dev/null", "cage,box",
     "mug=box:1,2,3,4", "mug=click:5,5", "0,0,0", "left*.jpg", "8000", "65536", "0.0.0.0",
     "/nonexistent/dir/x", "/", str(REPO / "README.md"), str(REPO / "assets"),
-    "x" * 300, "é", "../../../../etc/passwd", "--", "-",
+    "x" * 300, "é", "../../../../etc/passwd", "--", "-", "127.0.0.1:1", "validated", "1024",
+    "1025",
 )  # fmt: skip
 
 
