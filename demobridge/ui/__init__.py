@@ -10,9 +10,12 @@ only by this command, never by the core.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 from typing import Any
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # before anything imports mujoco (the workers render)
 
 from demobridge import args as A
 from demobridge_env.errors import DemoBridgeError

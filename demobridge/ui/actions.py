@@ -128,7 +128,10 @@ def add_demo(store_root: Path, scene_yaml: Path, demo: Path, name: str) -> list[
 
 
 def retarget_demo(store_root: Path, demo: Any, scene: Any, out: Path) -> list[str]:
-    """A first run of a demo with no run yet: ``demobridge retarget ... --store``."""
-    where = ["--scene", scene["spec_path"]] if scene["spec_path"] else ["--task", scene["name"]]
-    argv = ["retarget", *where, "--demo", demo["path"], "--out", str(out), *_store(store_root)]
-    return demobridge_argv(*argv)
+    """A first run of a demo with no run yet: ``demobridge retarget ... --store``. A scene
+    spec's robot goes where the demonstrated paths need it, unless the spec places it."""
+    where = ["--task", scene["name"]]
+    if scene["spec_path"]:  # its video comes from demobridge.ui.render (it may lack "front")
+        where = ["--scene", scene["spec_path"], "--place-robot", "auto", "--no-video"]
+    argv = ["retarget", *where, "--demo", demo["path"], "--out", str(out), "--json"]
+    return demobridge_argv(*argv, *_store(store_root))

@@ -10,12 +10,9 @@ camera: a built-in task by its env id, any other scene by its spec file.
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 from pathlib import Path
-from typing import cast
-
-os.environ.setdefault("MUJOCO_GL", "egl")
+from typing import Any, cast
 
 from demobridge_env.errors import DemoBridgeError
 
@@ -23,11 +20,53 @@ CAMERA = "front"
 VIEW_SIZE = (480, 360)  # width, height (px)
 
 
+def video_camera(env_id: str, env_kwargs: dict[str, Any]) -> str:
+    """The scene's ``front`` camera, else its first (a perceived scene has only the stereo
+    pair it was seen from, which is the demonstration's own viewpoint)."""
+    import mujoco
+
+    from demobridge_env.env import DemoBridgeEnv
+    from demobridge_env.registration import make
+
+    env = cast(DemoBridgeEnv, make(env_id, **env_kwargs).unwrapped)
+    kind = mujoco.mjtObj.mjOBJ_CAMERA
+    names = [mujoco.mj_id2name(env.model, kind, i) for i in range(env.model.ncam)]
+    env.close()
+    if CAMERA in names or not names:
+        return CAMERA
+    return str(names[0])
+
+
 def render_rollout_video(run_dir: Path) -> Path:
-    from demobridge.retarget_run import render_rollout
+    """``RUN_DIR/rollout.mp4``, with the code ``demobridge retarget`` renders with when the
+    scene has a front camera, else seen from :func:`video_camera`."""
+    import imageio.v2 as imageio
+
+    from demobridge.retarget_run import VIDEO_CAMERA, render_rollout
+    from demobridge_env.env import DemoBridgeEnv
+    from demobridge_env.registration import make
     from retarget.rollout import load_rollout
 
-    return render_rollout(load_rollout(run_dir), run_dir / "rollout.mp4")
+    rollout = load_rollout(run_dir)
+    out = run_dir / "rollout.mp4"
+    camera = video_camera(rollout.env_id, rollout.env_kwargs)
+    if camera == VIDEO_CAMERA:
+        return render_rollout(rollout, out)
+    kwargs = {**rollout.env_kwargs, "render_mode": "rgb_array", "render_camera": camera}
+    env = cast(DemoBridgeEnv, make(rollout.env_id, **kwargs).unwrapped)
+    env.reset(seed=rollout.reset_seed, options=rollout.reset_options or None)
+    frames: list[Any] = []
+    for i in range(rollout.num_steps + 1):
+        env.set_state(rollout.state(i))
+        frame = env.render()
+        if frame is None:
+            raise DemoBridgeError(f"{rollout.env_id}: the env rendered no frame")
+        frames.append(frame)
+    env.close()
+    tmp = out.with_name(f"tmp-{out.name}")
+    imageio.mimwrite(str(tmp), frames, fps=round(1 / rollout.control_dt), macro_block_size=1)
+    tmp.replace(out)
+    return out
 
 
 def render_scene_view(env_id: str, spec: Path | None, out: Path) -> Path:

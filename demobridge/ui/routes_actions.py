@@ -75,7 +75,8 @@ def _last_json(job: Job) -> dict[str, Any]:
 
 def _render_new_runs(c: UIContext) -> Any:
     def then(job: Job) -> None:
-        for run_id in _last_json(job).get("run_ids", []):
+        result = _last_json(job)
+        for run_id in result.get("run_ids") or ([result["run_id"]] if "run_id" in result else []):
             run = _run(c, int(run_id))
             if run.run_dir and not (Path(run.run_dir) / "rollout.mp4").is_file():
                 if (Path(run.run_dir) / "rollout.npz").is_file():
@@ -178,9 +179,10 @@ async def retarget_demo(request: Request) -> Response:
         if demo is None:
             raise HTTPException(404, f"no demo {demo_id}")
         scene = next(s for s in store.scenes() if int(s["id"]) == int(demo["scene_id"]))
-    out = c.root / "runs" / f"ui-demo{demo_id}"
+    out = c.root / "runs" / f"demo{demo_id}-{time.strftime('%Y%m%d-%H%M%S')}"
     argv = actions.retarget_demo(c.root, demo, scene, out)
-    return _started(c.jobs.start(f"retarget demo {demo['name']}", [argv], ok_codes=(0, 1)))
+    job = c.jobs.start(f"retarget demo {demo['name']}", [argv], _render_new_runs(c), (0, 1))
+    return _started(job)
 
 
 async def save_config(request: Request) -> Response:

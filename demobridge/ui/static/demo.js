@@ -65,7 +65,11 @@ async function load() {
     const overlay = demo.files["overlay.mp4"]
       ? el("video", { id: "overlay", src: demo.files["overlay.mp4"], controls: true, muted: true, preload: "auto" })
       : el("p", { class: "muted" }, "no perception overlay (this demo was not perceived from a recording)");
-    const retarget = el("button", { onclick: () => DB.act(`/api/demos/${demoId}/retarget`, {}, load) }, "retarget this demo");
+    const made = el("span", { id: "new-run" });
+    const retarget = el("span", {}, el("button", { id: "retarget", onclick: () => DB.act(`/api/demos/${demoId}/retarget`, {}, (snap) => {
+      const id = DB.lastJson(snap).run_id;
+      if (id) made.replaceChildren(" new run: ", DB.runLink(id));
+    }) }, "retarget this demo"), made);
     page.replaceChildren(el("h1", {}, `Demo ${demo.name}`),
       el("p", { class: "muted" }, `${demo.kind} · scene ${demo.scene} · ${demo.frames} frames at ${demo.fps} fps · ${demo.source || ""}`),
       el("div", { class: "row" },
