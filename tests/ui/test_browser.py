@@ -6,8 +6,8 @@ The store holds two real runs of ``mug_on_plate`` (run 1 validated with its vide
 demo moved 0.5 m out of reach, failed after trying every grasp option) and the synthetic
 stereo recording ``rec1``. The test walks every page, plays the rollout video, clicks an
 object on the prompt page and gets its mask, retargets run 1 again and finds the new run in
-the list, exports the validated runs to a new dataset, and saves a screenshot of each page
-in its ``tmp_path``.
+the list, makes the run's Rerun recording, exports the validated runs to a new dataset, and
+saves a screenshot of each page in its ``tmp_path``.
 """
 
 from __future__ import annotations
@@ -175,8 +175,16 @@ def test_pages_review_prompt_rerun_and_export_in_a_real_browser(
     assert page.inner_text("#stage") == "place"
     assert "ndtw" in page.inner_text("#fidelity") and "total" in page.inner_text("#timings")
     assert page.locator("#attempt-tree .s-committed").count() >= 3
-    page.evaluate("document.querySelector('#rollout').pause()")
+    video = "document.querySelector('#rollout')"
+    page.evaluate(f"{video}.pause(); {video}.currentTime = 0.45 * {video}.duration")
+    page.wait_for_function(f"!{video}.seeking && {video}.currentTime > 0.4 * {video}.duration")
     _shot(page, shots, "run")
+
+    # The Rerun recording: made by `demobridge view` on demand, then linked.
+    page.click("#make-rrd")
+    href = page.wait_for_selector("#rrd-link", timeout=JOB_TIMEOUT_MS).get_attribute("href")
+    assert href == "/files/runs/1/run.rrd"
+    assert page.request.get(page.base + href).body()[:3] == b"RRF"
 
     # Retarget again (another seed): a new run, which then appears in the list.
     page.fill("#seed", "7")
