@@ -66,7 +66,9 @@ def _cmd_ui(args: argparse.Namespace) -> int:
         root, max_upload_mb=args.max_upload_mb, parallel=args.parallel, allowed_hosts=hosts
     )
     print(f"DemoBridge UI for {Path(root).resolve()} at http://{args.host}:{args.port}/")
-    uvicorn.run(app, host=args.host, port=args.port, log_level="warning")
+    uvicorn.run(
+        app, host=args.host, port=args.port, log_level="warning", timeout_graceful_shutdown=3
+    )
     return 0
 
 
