@@ -253,6 +253,42 @@ def test_perceive_command_uses_library_meshes_only_when_every_object_has_one(
     assert "--geometry" not in args
 
 
+def test_every_button_command_line_parses_with_the_cli(ui_store: Path) -> None:
+    """The argv lists the buttons run are accepted by ``demobridge``'s own parser."""
+    from demobridge.cli import build_parser
+    from demobridge.store import Store
+    from demobridge.ui import actions
+    from demobridge.ui.recordings import perceive_args, recording_dir, save_prompts
+
+    rec = recording_dir(ui_store, "rec1")
+    save_prompts(rec, 0, {"box": {"click": [340, 170]}})
+    (rec / "perceived").mkdir()
+    for name in ("scene.yaml", "demo.npz"):
+        (rec / "perceived" / name).write_text("")
+    config = ui_store / "configs" / "planner-x.yaml"
+    with Store.open(ui_store) as store:
+        run = store.run(1)
+        demo, scene = store.demos()[0], store.scenes()[0]
+        root, repo_id = actions.new_dataset_root(ui_store, "mug_v1")
+        config.parent.mkdir()
+        config.write_text("{}\n")
+        lines = [
+            actions.rerun(ui_store, run, config, None, 3),
+            actions.reject(ui_store, run, undo=True),
+            actions.export(ui_store, root, repo_id, ["front"], [1, 2]),
+            actions.export(ui_store, root, repo_id, ["front"], None),
+            actions.recording_view(run),
+            actions.perceive(perceive_args(rec)),
+            actions.add_demo(
+                ui_store, rec / "perceived" / "scene.yaml", rec / "perceived" / "demo.npz", "rec1"
+            ),
+            actions.retarget_demo(ui_store, demo, scene, ui_store / "runs" / "x"),
+        ]
+    for argv in lines:
+        assert argv[:3] == [sys.executable, "-m", "demobridge"]
+        build_parser().parse_args(argv[3:])  # exits 2 on a flag the CLI does not know
+
+
 def test_the_core_cli_never_imports_the_web_stack() -> None:
     code = (
         "import sys; from demobridge.cli import build_parser; build_parser()\n"

@@ -6,8 +6,8 @@ The store holds two real runs of ``mug_on_plate`` (run 1 validated with its vide
 demo moved 0.5 m out of reach, failed after trying every grasp option) and the synthetic
 stereo recording ``rec1``. The test walks every page, plays the rollout video, clicks an
 object on the prompt page and gets its mask, retargets run 1 again and finds the new run in
-the list, makes the run's Rerun recording, exports the validated runs to a new dataset, and
-saves a screenshot of each page in its ``tmp_path``.
+the list, retargets a demo that has no run yet, makes the run's Rerun recording, exports the
+validated runs to a new dataset, and saves a screenshot of each page in its ``tmp_path``.
 """
 
 from __future__ import annotations
@@ -73,6 +73,9 @@ def browser_store(tmp_path: Path, recording_writer: Any) -> Path:
         _far_demo(tmp_path / "far.npz")
         _record(store, scene_id, "far", tmp_path / "far.npz")
         assert [r.status for r in store.runs()] == ["validated", "failed"]
+        spare = store.demos_dir / "spare.npz"  # a demo with no run yet
+        shutil.copyfile(DEMO, spare)
+        store.add_demo(scene_id, "spare", "file", spare)
     recording_writer(root / "recordings" / "rec1")
     return root
 
@@ -196,6 +199,12 @@ def test_pages_review_prompt_rerun_and_export_in_a_real_browser(
     page.wait_for_selector(f"tr[data-run='{new_id}']")
     assert page.locator("#runs tr[data-run]").count() == 3
 
+    # A demo with no run yet: retarget it (demobridge retarget --store) from its page.
+    _open(page, "/demos/3")
+    page.click("#retarget")
+    link = page.wait_for_selector("#new-run a.run-link", timeout=JOB_TIMEOUT_MS)
+    assert link.inner_text() == "run 4"
+
     # Demo: the tracks plotted over time and the detected hold on the timeline.
     _open(page, "/demos/1")
     page.wait_for_selector("#holds")
@@ -234,7 +243,7 @@ def test_pages_review_prompt_rerun_and_export_in_a_real_browser(
     page.click("text=New dataset from the validated runs")
     page.wait_for_selector("#episodes a.run-link", timeout=JOB_TIMEOUT_MS)
     linked = {a.inner_text() for a in page.locator("#episodes a.run-link").all()}
-    assert linked and linked <= {"run 1", "run 3"}
+    assert linked and linked <= {"run 1", "run 3", "run 4"}
     _shot(page, shots, "datasets")
 
     assert not page.errors, page.errors
