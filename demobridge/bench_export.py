@@ -26,7 +26,11 @@ def bench_export(
     image_size: tuple[int, int] = (224, 224),
     environment_state: bool = True,
     streaming_encoding: bool = True,
+    workers: int = 1,
+    ray_address: str | None = None,
 ) -> dict[str, Any]:
+    """The export's figures; with ``workers`` > 1 also the same rollouts exported with the
+    cameras rendered on that many workers (the pool's start-up not timed), and the ratio."""
     from export import export_rollouts
 
     if env_id != MUG_ON_PLATE:
@@ -47,7 +51,12 @@ def bench_export(
             progress=False,
             streaming_encoding=streaming_encoding,
         )
+    out: dict[str, Any] = {}
+    if workers > 1 or ray_address is not None:
+        out = _with_workers(rollouts, cameras, image_size, environment_state, workers,
+                            ray_address, report.frames_per_s)  # fmt: skip
     return {
+        **out,
         "env_id": env_id,
         "episodes": report.episodes_written,
         "frames": report.frames_written,
@@ -64,6 +73,37 @@ def bench_export(
     }
 
 
+def _with_workers(
+    rollouts: list[Any],
+    cameras: Sequence[str],
+    image_size: tuple[int, int],
+    environment_state: bool,
+    workers: int,
+    ray_address: str | None,
+    one_fps: float,
+) -> dict[str, Any]:
+    import time
+
+    from demobridge.engine.render_jobs import export_with_workers
+
+    with tempfile.TemporaryDirectory(prefix="demobridge-bench-export-") as tmp:
+        start = time.perf_counter()
+        report = export_with_workers(
+            rollouts, "local/bench_export", Path(tmp) / "dataset", cameras, workers=workers,
+            ray_address=ray_address, image_size=image_size,
+            environment_state=environment_state, progress=False,
+        )  # fmt: skip
+        wall = time.perf_counter() - start
+    fps = report.frames_written / report.wall_time_s if report.wall_time_s else 0.0
+    overall = report.frames_written / wall
+    return {
+        "workers": workers,
+        "workers_frames_per_s": fps,
+        "workers_frames_per_s_with_startup": overall,
+        "workers_speedup": fps / one_fps if one_fps else 0.0,
+    }
+
+
 def format_bench(r: dict[str, Any]) -> str:
     w, h = r["image_size"]
     return "\n".join(
@@ -72,6 +112,15 @@ def format_bench(r: dict[str, Any]) -> str:
             f"cameras {', '.join(r['cameras']) or '(none)'} at {w}x{h}, "
             f"streaming encoding {'on' if r['streaming_encoding'] else 'off'}",
             f"  throughput : {r['frames_per_s']:.1f} frames/s ({r['wall_time_s']:.1f} s)",
+            *(
+                [
+                    f"  {r['workers']} workers: {r['workers_frames_per_s']:.1f} frames/s "
+                    f"({r['workers_speedup']:.2f}x; {r['workers_frames_per_s_with_startup']:.1f} "
+                    "with the pool's start-up)"
+                ]
+                if "workers" in r
+                else []
+            ),
             f"  size       : {r['mb_per_rollout_minute']:.2f} MB per minute of rollout "
             f"({r['bytes'] / 1e6:.2f} MB)",
             f"  machine    : {r['cpu_count']} CPUs, load average {r['load_average_1min']:.1f}",

@@ -49,6 +49,11 @@ def register(subparsers: Any) -> None:
         bexport.add_argument(
             "--no-streaming", action="store_true", help="encode after each episode"
         )
+        bexport.add_argument(
+            "--workers", type=A.workers, default=1,
+            help="also export with the cameras rendered on W workers (Ray), and compare",
+        )  # fmt: skip
+        bexport.add_argument("--ray-address", default=None, help="join this Ray cluster")
         bexport.add_argument("--json", action="store_true", help="print the figures as JSON")
         bexport.set_defaults(func=_cmd_bench_export)
 
@@ -143,6 +148,8 @@ def _cmd_bench_export(args: argparse.Namespace) -> int:
         image_size=_image_size(args.image_size),
         environment_state=not args.no_environment_state,
         streaming_encoding=not args.no_streaming,
+        workers=args.workers,
+        ray_address=args.ray_address,
     )
     print(json.dumps(result, indent=2) if args.json else format_bench(result))
     return 0

@@ -452,6 +452,33 @@ def _check_rollouts(
     return spec, fps
 
 
+def check_export(
+    rollouts: Sequence[Rollout],
+    repo_id: str,
+    root: str | Path,
+    cameras: Sequence[str],
+    *,
+    resume: bool = False,
+    image_size: tuple[int, int] = DEFAULT_IMAGE_SIZE,
+    environment_state: bool = True,
+    sources: Sequence[str | None] | None = None,
+    control_mode: str = "joint_pos",
+    normalize_actions: bool = False,
+) -> None:
+    """Every check :func:`export_rollouts` makes before writing, without writing: for an
+    export that will be made in several calls (episodes rendered elsewhere)."""
+    root = Path(root)
+    names = _names(rollouts, sources)
+    spec, fps = _check_rollouts(rollouts, names, cameras, image_size, environment_state)
+    spec = replace(spec, control_mode=control_mode, normalize_actions=normalize_actions)
+    for rollout in rollouts:
+        spec.episode_actions(rollout)
+    if _check_root(root, repo_id, resume):
+        journal.recover(root)
+        _check_compatible(root, spec, fps)
+        _check_provenance(root)
+
+
 def check_dataset_root(root: Path, repo_id: str, resume: bool) -> None:
     """Raise the export's own error now if ``root`` cannot take this export (a dataset there
     without ``resume``, or a folder that is not a dataset)."""
