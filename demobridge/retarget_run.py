@@ -84,14 +84,27 @@ def retarget_in(
         env.close()
 
 
+def video_camera(env_id: str, env_kwargs: dict[str, Any]) -> str:
+    """``front`` where the scene has it, else its first camera (a perceived scene's own)."""
+    env = cast(DemoBridgeEnv, make(env_id, **env_kwargs).unwrapped)
+    try:
+        names = tuple(env.available_cameras)
+    finally:
+        env.close()
+    if not names:
+        raise DemoBridgeError(f"{env_id} has no camera to render the rollout video with")
+    return VIDEO_CAMERA if VIDEO_CAMERA in names else names[0]
+
+
 def render_rollout(rollout: Rollout, path: Path, progress: bool = True) -> Path:
+    camera = video_camera(rollout.env_id, rollout.env_kwargs)
     env = cast(
         DemoBridgeEnv,
         make(
             rollout.env_id,
             **rollout.env_kwargs,
             render_mode="rgb_array",
-            render_camera=VIDEO_CAMERA,
+            render_camera=camera,
         ).unwrapped,
     )
     env.reset(seed=rollout.reset_seed, options=rollout.reset_options or None)

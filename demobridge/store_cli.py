@@ -109,7 +109,7 @@ def _cmd_add_demo(args: argparse.Namespace) -> int:
             scene_id = store.add_scene(args.task, check_task(args.task))
         else:
             spec = Path(args.scene).resolve()
-            scene_id = store.add_scene(spec.stem, SCENE_ENV_ID, str(spec))
+            scene_id = store.add_scene(args.scene_name or spec.stem, SCENE_ENV_ID, str(spec))
         name = args.name or Path(args.demo).stem
         copy = store.demos_dir / f"{name}.npz"
         if not copy.exists():
@@ -207,7 +207,9 @@ def record_retarget(
         spec = Path(args.scene).resolve()
         scene_id = store.add_scene(spec.stem, SCENE_ENV_ID, str(spec))
     demo = Path(args.demo).resolve()
-    demo_id = store.add_demo(scene_id, str(demo), "file", demo, source=str(demo))
+    demo_id = store.demo_with_path(scene_id, demo)  # a demo the store has: its own row
+    if demo_id is None:
+        demo_id = store.add_demo(scene_id, str(demo), "file", demo, source=str(demo))
     run_id, _ = store.add_run(demo_id, "retarget", args.seed, config, run_dir=Path(args.out))
     store.start_run(run_id, "cli")
     report = result.report
@@ -252,7 +254,8 @@ def register(sub: Any) -> None:
     p.add_argument("--task", default=None)
     p.add_argument("--scene", type=A.in_file, default=None)
     p.add_argument("--demo", type=A.in_file, required=True)
-    p.add_argument("--name", default=None)
+    p.add_argument("--name", default=None, help="the demo's name (default: the file stem)")
+    p.add_argument("--scene-name", default=None, help="the scene's name (default: its stem)")
     for name, func, help in (
         ("rerun", _cmd_rerun, "retarget runs' demos again as new runs (another config/seed)"),
         ("retry-failed", _cmd_retry_failed, "retarget failed demos again, finish unfinished runs"),

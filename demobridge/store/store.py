@@ -233,6 +233,14 @@ class Store:
             )  # fmt: skip
             return int(cur.lastrowid or 0)
 
+    def demo_with_path(self, scene_id: int, path: Path) -> int | None:
+        """The id of the scene's demo recorded with this file, if any."""
+        row = self.conn.execute(
+            "SELECT id FROM demos WHERE scene_id = ? AND path = ? ORDER BY id LIMIT 1",
+            (scene_id, str(Path(path).resolve())),
+        ).fetchone()
+        return None if row is None else int(row["id"])
+
     def demos(self, scene: str | None = None) -> list[sqlite3.Row]:
         query = (
             "SELECT demos.*, scenes.name AS scene FROM demos "

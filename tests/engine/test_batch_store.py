@@ -151,3 +151,14 @@ def test_retarget_records_its_run_and_rerun_makes_a_new_one(tmp_path: Path, caps
         again = store.run(rerun["run_id"])
         assert again.seed == 7 and again.demo_id == run.demo_id
         assert (Path(str(again.run_dir)) / "rollout.npz").is_file()
+    # A demo registered with add-demo, then retargeted from its stored file: one demo row.
+    assert main(["store", "add-demo", "--task", "mug_on_plate", "--demo", str(demo),
+                 "--name", "d0", "--store", str(project)]) == 0  # fmt: skip
+    added = json.loads(capsys.readouterr().out)
+    args[args.index(str(demo))] = added["path"]
+    args[args.index(str(out))] = str(tmp_path / "run2")
+    assert main(args) == 0
+    third = json.loads(capsys.readouterr().out)["run_id"]
+    with Store.open(project) as store:
+        assert store.run(third).demo_id == added["demo_id"]
+        assert len(store.demos()) == 2  # the asset file and the stored copy "d0"

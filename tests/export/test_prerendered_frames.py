@@ -61,3 +61,25 @@ def test_frames_of_the_wrong_shape_or_cameras_are_refused_before_writing(
     with pytest.raises(ExportError, match="frames for 2 rollouts, exporting 1"):
         export_rollouts([rollout], "t/x", tmp_path / "ds", ["front"], image_size=(32, 32),
                         frames=[good, good], progress=False)  # fmt: skip
+
+
+def test_export_with_workers_checks_everything_first_then_appends_each_rendered_episode(
+    short_rollouts: list[Rollout], tmp_path: Path
+) -> None:
+    from demobridge.engine.render_jobs import export_with_workers
+    from export import UnknownCameraError
+    from export.provenance import fingerprint, load_provenance
+
+    with pytest.raises(UnknownCameraError, match="valid cameras"):
+        export_with_workers(short_rollouts, "t/w", tmp_path / "ds", ["front", "nope"],
+                            workers=1, image_size=(32, 32), progress=False)  # fmt: skip
+    assert not (tmp_path / "ds").exists()
+    report = export_with_workers(
+        short_rollouts, "t/w", tmp_path / "ds", ["front"], workers=1, image_size=(32, 32),
+        sources=["a", "b"], progress=False,
+    )  # fmt: skip
+    assert report.episodes_written == 2
+    assert report.frames_written == sum(r.num_steps for r in short_rollouts)
+    records = load_provenance(tmp_path / "ds")
+    assert [r["source"] for r in records] == ["a", "b"]
+    assert [r["fingerprint"] for r in records] == [fingerprint(r) for r in short_rollouts]
