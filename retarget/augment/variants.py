@@ -228,6 +228,15 @@ class Augmenter:
                     f"{self.source.spec.name!r}: {', '.join(names)}"
                 )
             chosen = list(dict.fromkeys(opts.objects))
+            untracked = [
+                n for n in chosen if self.specs[n].graspable and n not in self.demo.object_poses
+            ]
+            if untracked and self.source.task is not None:
+                raise AugmentError(
+                    f"cannot move {untracked} in task {self.source.task!r}: the demo does not "
+                    "track them, so the coordinator would not start them where the variant "
+                    f"puts them; tracked objects: {', '.join(self.demo.object_poses)}"
+                )
         else:
             targets = {s.support for s in self.segments} | {s.receiver for s in self.segments}
             chosen = [

@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import itertools
-from dataclasses import replace
+import json
+from dataclasses import FrozenInstanceError, replace
 
 import numpy as np
 import pytest
@@ -179,6 +180,16 @@ def test_bad_input_errors_list_the_valid_choices(noisy_demos) -> None:
         make_variants("mug_on_plate", demo, AugmentOptions(reach_margin_m=0.4))
     with pytest.raises(DemoBridgeError, match="not in the scene"):
         make_variants("cup_stack", demo, AugmentOptions())  # a mug_on_plate demo
+    stack = noisy_demos["cup_stack"]
+    untracked = replace(
+        stack,
+        object_poses={"cup_large": stack.object_poses["cup_large"]},
+        object_valid={"cup_large": stack.object_valid["cup_large"]},
+    )
+    with pytest.raises(
+        AugmentError, match=r"cannot move \['cup_small'\].*tracked objects: cup_large"
+    ):
+        make_variants("cup_stack", untracked, AugmentOptions(objects=("cup_small",)))
 
 
 def test_a_hand_moved_out_of_reach_is_rejected(noisy_demos) -> None:
@@ -202,3 +213,32 @@ def test_a_hand_moved_out_of_reach_is_rejected(noisy_demos) -> None:
         pinch = v.demo.hand_keypoints[g - 3 : g + 4, [4, 8]].mean(axis=1)
         ok = v.demo.hand_valid[g - 3 : g + 4]
         assert in_reach(pinch[ok], Pose()).all()
+
+
+def test_a_scene_spec_or_an_env_works_like_the_task_name(noisy_demos) -> None:
+    demo = noisy_demos["cup_stack"]
+    options = AugmentOptions(variants=2, seed=8, move_support=True)
+    by_name = make_variants("cup_stack", demo, options)
+    by_spec = make_variants(make_task("cup_stack").scene(), demo, options)
+    env = make("demobridge/CupStack-v0")
+    by_env = make_variants(env, demo, options)
+    env.close()
+    for a, b, c in zip(by_name, by_spec, by_env, strict=True):
+        _assert_same(a.demo, b.demo)
+        _assert_same(a.demo, c.demo)
+        # The variant's scene has every object where the variant starts it.
+        for name, pose in b.object_poses.items():
+            got = b.scene.object(name).T_world_object.position
+            np.testing.assert_allclose(got, pose.position, atol=1e-12)
+
+
+def test_params_and_env_kwargs_are_json(noisy_demos) -> None:
+    options = AugmentOptions(variants=2, seed=6, move_support=True, distractors=2)
+    for v in make_variants("mug_on_plate", noisy_demos["mug_on_plate"], options):
+        assert json.loads(json.dumps(v.params)) == v.params
+        kwargs = json.loads(json.dumps(v.env_kwargs))
+        env = make("demobridge/MugOnPlate-v0", **kwargs).unwrapped
+        assert env.object_names == ("mug", "plate", "distractor_0", "distractor_1")
+        env.close()
+        with pytest.raises(FrozenInstanceError):
+            v.index = 3  # type: ignore[misc]
