@@ -59,3 +59,16 @@ def test_an_unreachable_ray_address_fails_fast_with_the_address(tmp_path: Path, 
 def test_a_malformed_ray_address_is_refused(address: str) -> None:
     with pytest.raises(RayUnavailableError, match="bad Ray address"):
         check_address(address)
+
+
+def test_the_core_and_the_in_process_path_never_import_ray() -> None:
+    import subprocess
+    import sys
+
+    code = (
+        "import sys; from demobridge.cli import build_parser; build_parser()\n"
+        "import demobridge.generate, demobridge.augment_cli, demobridge.engine.batch\n"
+        "from demobridge.engine.pool import make_pool; make_pool(1).close()\n"
+        "assert 'ray' not in sys.modules, sorted(m for m in sys.modules if 'ray' in m)"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True, timeout=120)

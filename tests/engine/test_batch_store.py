@@ -134,7 +134,8 @@ def test_a_dataset_missing_on_disk_is_refused(tmp_path: Path, capsys) -> None:
 def test_retarget_records_its_run_and_rerun_makes_a_new_one(tmp_path: Path, capsys) -> None:
     project = tmp_path / "p"
     Store.init(project).close()
-    demo = Path(__file__).resolve().parents[2] / "assets" / "demos" / "mug_on_plate_synthetic_seed0.npz"
+    assets = Path(__file__).resolve().parents[2] / "assets"
+    demo = assets / "demos" / "mug_on_plate_synthetic_seed0.npz"
     out = tmp_path / "run"
     args = ["retarget", "--task", "mug_on_plate", "--demo", str(demo), "--out", str(out),
             "--store", str(project), "--no-video", "--json"]  # fmt: skip

@@ -8,8 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from demobridge.store import SCHEMA_VERSION, STORE_FILE, Store, StoreError, find_store
-from demobridge.store import schema
+from demobridge.store import SCHEMA_VERSION, STORE_FILE, Store, StoreError, find_store, schema
 
 
 def _demo_file(tmp_path: Path, name: str = "d.npz", value: float = 0.0) -> Path:
@@ -64,9 +63,7 @@ def test_run_lifecycle_and_requeue(store: Store, tmp_path: Path) -> None:
         store.finish_run(a, "done")
 
 
-def test_a_changed_demo_file_under_the_same_name_is_refused(
-    store: Store, tmp_path: Path
-) -> None:
+def test_a_changed_demo_file_under_the_same_name_is_refused(store: Store, tmp_path: Path) -> None:
     scene = store.add_scene("s", "e")
     first = store.add_demo(scene, "d0", "file", _demo_file(tmp_path, value=1.0))
     assert store.add_demo(scene, "d0", "file", _demo_file(tmp_path, value=1.0)) == first
@@ -100,7 +97,7 @@ def test_a_recorded_dataset_missing_on_disk_is_an_error(store: Store, tmp_path: 
 
 
 def test_a_folder_without_a_store_is_refused_by_name(tmp_path: Path) -> None:
-    with pytest.raises(StoreError, match="is not a DemoBridge project store.*store init"):
+    with pytest.raises(StoreError, match=r"is not a DemoBridge project store.*store init"):
         Store.open(tmp_path)
     with pytest.raises(StoreError, match="does not exist"):
         Store.open(tmp_path / "nope")
