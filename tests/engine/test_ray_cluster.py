@@ -100,3 +100,17 @@ def test_a_two_node_ray_cluster_on_this_machine(tmp_path: Path) -> None:
         assert len(load_provenance(project / "ds")) == len(validated) >= 3
     finally:
         subprocess.run([RAY, "stop", "--force"], timeout=START_TIMEOUT_S, capture_output=True)
+
+
+@pytest.mark.slow
+def test_bench_tasks_on_workers_gives_the_serial_table() -> None:
+    from demobridge.engine.bench_jobs import run_task_bench_parallel
+    from retarget.bench.tasks import run_task_bench
+
+    def key(rows):  # everything but the wall time
+        return [(r.task, r.method, r.demo_seed, r.stages, r.reason, r.event_frame_error)
+                for r in rows]  # fmt: skip
+
+    serial = run_task_bench(["mug_on_plate"], ["ours", "yoto"], 2, 3)
+    parallel = run_task_bench_parallel(["mug_on_plate"], ["ours", "yoto"], 2, 3, workers=2)
+    assert key(parallel) == key(serial)
