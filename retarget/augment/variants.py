@@ -164,7 +164,12 @@ class Augmenter:
         demo = apply_transfer(self.demo, transfer, f"{self.demo.source}+variant{index}")
         validate_demo(demo)
         spec = self.source.spec
-        poses = {n: new.get(n, self.start[n]) for n in self.specs}
+        # Static objects that stay are where the scene puts them; the rest where the demo has
+        # them (the coordinator starts graspable objects there).
+        poses = {
+            n: new.get(n, self.start[n] if o.graspable else o.T_world_object)
+            for n, o in self.specs.items()
+        }
         static = {n: new[n] for n in self.moving if not self.specs[n].graspable}
         distractors = [d for d, _ in drawn]
         extra = [scene_to_dict(replace(spec, objects=(d,)))["objects"][0] for d in distractors]
@@ -188,15 +193,7 @@ class Augmenter:
             "seed": seed,
             "tries": tries,
             "source_demo": self.demo.source,
-            "objects": {
-                n: {
-                    "start": _floats(poses[n].as_array()),
-                    "moved": n in new,
-                    "shift_m": _floats(poses[n].position[:2] - self.start[n].position[:2]),
-                    "yaw_rad": round(_yaw_between(self.start[n], poses[n]), 6),
-                }
-                for n in self.specs
-            },
+            "objects": {n: self._describe_move(n, poses[n], new.get(n)) for n in self.specs},
             "distractors": [
                 {"name": d.name, "copy_of": origin, "start": _floats(d.T_world_object.as_array())}
                 for d, origin in drawn
@@ -205,6 +202,15 @@ class Augmenter:
         }
         poses.update({d.name: d.T_world_object for d in distractors})
         return Variant(index, seed, demo, poses, self.moving, params, env_kwargs, scene)
+
+    def _describe_move(self, name: str, start: Pose, new: Pose | None) -> dict[str, Any]:
+        """Where ``name`` starts in the variant and, when it was moved, by how much."""
+        shift, yaw = [0.0, 0.0], 0.0
+        if new is not None:
+            shift = _floats(new.position[:2] - self.start[name].position[:2])
+            yaw = round(_yaw_between(self.start[name], new), 6)
+        return {"start": _floats(start.as_array()), "moved": new is not None,
+                "shift_m": shift, "yaw_rad": yaw}  # fmt: skip
 
     # ------------------------------------------------------------------ shared set-up
     def _start_poses(self) -> dict[str, Pose]:

@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from conftest import relative
 
 from demobridge_env.pose import Pose
-from retarget.augment import AugmentOptions, make_variants
+from retarget.augment import Augmenter, AugmentOptions, make_variants
+from retarget.augment.rigid import Rigid
+from retarget.augment.transfer import plan_transfer
 from retarget.events.phases import extract_events
 from tasks.poses import tilts_rad
 from tasks.pour_milk import CARTON_HEIGHT_M, MUG_HEIGHT_M, TOLERANCES
@@ -128,3 +132,21 @@ def test_variants_keep_masks_events_and_a_smooth_hand(noisy_demos) -> None:
             moved = np.diff(events.cleaned.wrist_pose[:, :3], n=2, axis=0)
             # No jumps: a step of 2 cm would add 2 cm to the largest second difference.
             assert np.linalg.norm(moved, axis=1).max() <= jerk.max() + 0.015
+
+
+def test_windows_with_no_frames_between_still_blend(noisy_demos) -> None:
+    """A reach that starts inside the approach leaves no frames for the blend; the transfer
+    makes some (the rest before it ends earlier) instead of jumping."""
+    demo = noisy_demos["mug_on_plate"]
+    augmenter = Augmenter("mug_on_plate", demo, AugmentOptions(variants=1))
+    (seg,) = augmenter.segments
+    abrupt = replace(seg, approach_start=seg.reach_start)
+    start = augmenter.start["mug"]
+    moved = Pose(start.position + np.array([-0.3, 0.0, 0.0]), start.quat_wxyz)
+    cleaned = augmenter.events.cleaned
+    transfer = plan_transfer(cleaned, (abrupt,), {"mug": Rigid.between(start, moved)})
+    palm = cleaned.hand_keypoints[:, [0, 5, 9, 13, 17]].mean(axis=1)
+    shift = transfer.hand.apply_points(palm) - palm
+    np.testing.assert_allclose(shift[0], 0.0, atol=1e-12)
+    np.testing.assert_allclose(shift[seg.reach_start], [-0.3, 0.0, 0.0], atol=1e-9)
+    assert np.linalg.norm(np.diff(shift, axis=0), axis=1).max() < 0.3 / 5
