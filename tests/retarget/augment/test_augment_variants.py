@@ -207,12 +207,13 @@ def test_a_hand_moved_out_of_reach_is_rejected(noisy_demos) -> None:
         augmenter.reach.problem(plan_transfer(*plan, {"cup_large": Rigid.between(start, near)}))
         is None
     )
-    # Every variant it keeps has the pinch point in reach at the grasp.
+    # Every variant it keeps has the wrist and the pinch point in reach at the grasp.
     g = augmenter.segments[0].grasp_frame
     for v in make_variants("cup_stack", demo, AugmentOptions(variants=8, seed=3)):
-        pinch = v.demo.hand_keypoints[g - 3 : g + 4, [4, 8]].mean(axis=1)
+        hand = v.demo.hand_keypoints[g - 3 : g + 4]
         ok = v.demo.hand_valid[g - 3 : g + 4]
-        assert in_reach(pinch[ok], Pose()).all()
+        assert in_reach(hand[ok][:, [4, 8]].mean(axis=1), Pose()).all()
+        assert in_reach(hand[ok][:, 0], Pose()).all()
 
 
 def test_a_scene_spec_or_an_env_works_like_the_task_name(noisy_demos) -> None:
