@@ -75,7 +75,9 @@ class DatasetSink:
         self.resume = True
         self.exports.append(report)
         key = fingerprint(rollout)
-        index = self._index_of(key)
+        # The episode just written is the dataset's last; only a skipped rollout (already in
+        # the dataset) needs its index looked up.
+        index = report.total_episodes - 1 if report.episodes_written else self._index_of(key)
         if self.store is not None and run_id is not None and index is not None:
             try:
                 self.store.record_episode(self.dataset_id or 0, index, run_id, key)
