@@ -67,7 +67,7 @@ def augment(args: argparse.Namespace, store: Store | None) -> dict[str, Any]:
     names: dict[int, str] = {}
     groups: dict[int, str] = {}
     problems: dict[str, list[str]] = {}
-    done = 0
+    earlier: list[tuple[str, str, str | None]] = []  # runs an earlier invocation finished
     for d, demo_path in enumerate(args.demo):
         source = load_demo(Path(demo_path))
         options = AugmentOptions(
@@ -129,7 +129,7 @@ def augment(args: argparse.Namespace, store: Store | None) -> dict[str, Any]:
                 row = store.run(run_id)
                 run_dirs[run_id] = Path(str(row.run_dir))
                 if row.status in ("validated", "failed"):
-                    done += 1
+                    earlier.append((str(demo_path), row.status, row.failure))
                     continue
             names[run_id], groups[run_id] = label, str(demo_path)
             job_env = SCENE_ENV_ID if spec is not None else env_id
@@ -156,24 +156,26 @@ def augment(args: argparse.Namespace, store: Store | None) -> dict[str, Any]:
         )
     finally:
         pool.close()
-    return summarize(report, args, problems, done, store)
+    return summarize(report, args, problems, earlier)
 
 
 def summarize(
     report: BatchReport,
     args: argparse.Namespace,
     unplaced: dict[str, list[str]],
-    done: int,
-    store: Store | None,
+    earlier: list[tuple[str, str, str | None]],
 ) -> dict[str, Any]:
+    """Per source demo: validated / total and the failure reasons, counting the variants an
+    earlier, interrupted invocation of the same command finished."""
     per: dict[str, dict[str, Any]] = {}
-    for o in report.outcomes:
-        row = per.setdefault(o.group, {"validated": 0, "total": 0, "failures": Counter()})
+    rows = [(o.group, o.status, o.failure) for o in report.outcomes] + earlier
+    for group, status, failure in rows:
+        row = per.setdefault(group, {"validated": 0, "total": 0, "failures": Counter()})
         row["total"] += 1
-        if o.status == "validated":
+        if status == "validated":
             row["validated"] += 1
         else:
-            row["failures"][_reason(o.failure)] += 1
+            row["failures"][_reason(failure)] += 1
     for demo, problems in unplaced.items():
         row = per.setdefault(demo, {"validated": 0, "total": 0, "failures": Counter()})
         row["total"] += len(problems)
@@ -195,7 +197,7 @@ def summarize(
         "validated": sum(r["validated"] for r in demos.values()),
         "total": sum(r["total"] for r in demos.values()),
         "episodes_exported": sum(1 for o in report.validated if o.episode is not None),
-        "finished_earlier": done,
+        "finished_earlier": len(earlier),
         "root": str(Path(args.root).resolve()),
         "wall_s": round(report.wall_s, 2),
     }
