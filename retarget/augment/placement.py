@@ -25,17 +25,11 @@ def clear_of(
     xy: NDArray[np.float64], radius_m: float, others: Sequence[Footprint], gap_m: float
 ) -> bool:
     """Whether a footprint at ``xy`` keeps ``gap_m`` from every one of ``others``."""
-    return all(float(np.hypot(*(xy - o.xy))) >= radius_m + o.radius_m + gap_m for o in others)
-
-
-def overlaps(footprints: Sequence[Footprint], gap_m: float) -> list[tuple[str, str]]:
-    """Every pair of ``footprints`` closer than ``gap_m``."""
-    return [
-        (a.name, b.name)
-        for i, a in enumerate(footprints)
-        for b in footprints[i + 1 :]
-        if not clear_of(a.xy, a.radius_m, [b], gap_m)
-    ]
+    if not others:
+        return True
+    centers = np.array([o.xy for o in others])
+    radii = np.array([o.radius_m for o in others])
+    return bool(np.all(np.hypot(*(centers - xy).T) >= radius_m + radii + gap_m))
 
 
 def free_spot(

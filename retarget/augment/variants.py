@@ -5,11 +5,12 @@
 Each variant draws new start poses for the objects it moves (``AugmentOptions.objects``)
 inside their reachable region of the table (``region``), turned by a yaw from
 ``yaw_range_rad``, with no footprint closer than ``min_gap_m`` to another, to an object that
-stays, or to a spot where the demo puts an object down on the table. It then moves the
+stays, or to a spot where the demo puts an object down on the table (``keepout``). It then
+moves the
 demonstration segment by segment with the objects (``transfer``) and keeps the placement only
 when the moved hand stays within the arm's reach at the approach, the grasp, the pour and the
 place (unless it was already out of reach there in the source demo). Distractors are drawn
-last, clear of all of that.
+last, clear of all of that and of the gripper's path near the grasp and the place.
 
 A variant of a built-in task runs in ``make(env_id, **variant.env_kwargs)``: graspable objects
 start where its demo shows them (the coordinator resets the env so), a moved static object is
@@ -35,17 +36,17 @@ from demobridge_env.scene.spec import ObjectSpec, SceneSpec
 from demobridge_env.scene.writer import scene_to_dict
 from retarget.augment.distractors import distractor_kinds, distractor_name
 from retarget.augment.footprint import object_extent
+from retarget.augment.keepout import gripper_corridor, set_down_spots
 from retarget.augment.options import AugmentError, AugmentOptions, PlacementError
 from retarget.augment.placement import Footprint, free_spot, moved_pose
 from retarget.augment.reach_check import ReachCheck
 from retarget.augment.region import ReachRegion, reach_region
 from retarget.augment.rigid import Rigid
 from retarget.augment.scene_source import SceneLike, resolve_scene
-from retarget.augment.segments import PLACE_WINDOW_S, segment_holds
+from retarget.augment.segments import segment_holds
 from retarget.augment.transfer import Transfer, apply_transfer, plan_transfer
 from retarget.coordinator.demo_targets import initial_object_poses
 from retarget.events.phases import extract_events
-from tasks.poses import resting_pose
 
 ON_TABLE_M = 0.02  # an object starting this near the table top stands on it
 
@@ -89,7 +90,7 @@ class Augmenter:
         self.start = self._start_poses()
         self.moving = self._moving()
         self.regions = {n: self._region(self.extents[n]) for n in self.moving}
-        self.reserved = self._set_down_spots()
+        self.reserved = set_down_spots(self.events.cleaned, self.segments, self.extents)
         self.kinds = (
             distractor_kinds(spec, options.distractor_meshes) if options.distractors else ()
         )
@@ -140,7 +141,7 @@ class Augmenter:
         problem = self.reach.problem(transfer)
         if problem is not None:
             return problem
-        placed += self.reserved
+        placed += self.reserved + gripper_corridor(self.events.cleaned, self.segments, transfer)
         distractors = []
         taken = set(self.specs)
         for j in range(self.options.distractors):
@@ -271,22 +272,6 @@ class Augmenter:
                 f"{region.describe()}; a smaller reach_margin_m or min_gap_m may help"
             )
         return region
-
-    def _set_down_spots(self) -> list[Footprint]:
-        """Where the demo puts an object down on the table (the world): kept free for the
-        others, since that place does not move with any object."""
-        cleaned = self.events.cleaned
-        spots = []
-        for seg in self.segments:
-            if seg.support is not None:
-                continue
-            track = cleaned.object_poses[seg.object_name]
-            r = seg.release_frame
-            window = track[r + 1 : r + 1 + round(PLACE_WINDOW_S * cleaned.fps)]
-            place = resting_pose(window if len(window) else track[r : r + 1])
-            radius = self.extents[seg.object_name].radius_m
-            spots.append(Footprint(seg.object_name, place.position[:2], radius))
-        return spots
 
     def _standing_z(self, name: str) -> float:
         """The height of an object standing on the table (a track's estimate can sink a few

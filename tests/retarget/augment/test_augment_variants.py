@@ -18,6 +18,7 @@ from demobridge_env.registration import make
 from demobridge_env.robot.reach import REACH_MAX_M, SHOULDER_M, in_reach
 from retarget.augment import Augmenter, AugmentError, AugmentOptions, PlacementError, make_variants
 from retarget.augment.footprint import object_extent
+from retarget.augment.keepout import gripper_radius_m
 from retarget.augment.region import base_radius_m
 from retarget.augment.rigid import Rigid
 from retarget.augment.transfer import plan_transfer
@@ -243,3 +244,17 @@ def test_params_and_env_kwargs_are_json(noisy_demos) -> None:
         env.close()
         with pytest.raises(FrozenInstanceError):
             v.index = 3  # type: ignore[misc]
+
+
+def test_distractors_keep_out_of_the_grippers_way(clean_demos) -> None:
+    demo, truth = clean_demos["cup_stack"]
+    g, r = truth.grasp_frame["cup_large"], truth.release_frame["cup_large"]
+    radius = _radius("cup_stack")
+    assert 0.1 < gripper_radius_m() < 0.2  # the Panda's hand is about 0.2 m across
+    options = AugmentOptions(variants=6, seed=2, move_support=True, distractors=3)
+    for v in make_variants("cup_stack", demo, options):
+        pinch = v.demo.hand_keypoints[[g, r]][:, [4, 8]].mean(axis=1)
+        for d in v.params["distractors"]:
+            xy = v.object_poses[d["name"]].position[:2]
+            gaps = np.hypot(*(pinch[:, :2] - xy).T) - radius[d["copy_of"]]
+            assert gaps.min() >= gripper_radius_m(), d["name"]
