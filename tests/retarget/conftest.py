@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from tests_support import WALL_RADIUS_M, wall_centers
 
 from demobridge.scripted import top_down_grasp
 from demobridge_env.pose import Pose
@@ -11,14 +12,6 @@ from retarget.audit import CollisionAudit, Primitive
 from retarget.collision.distance import Clearances
 from retarget.collision.world import WorldPool
 from retarget.planner import MotionPlanner
-
-WALL_RADIUS_M = 0.02
-
-
-def wall_centers() -> np.ndarray:
-    # Wide and tall enough that the only way across is over the top.
-    xs, zs = np.arange(0.15, 0.951, 0.04), np.arange(0.02, 0.501, 0.04)
-    return np.array([[x, 0.0, z] for x in xs for z in zs])
 
 
 @pytest.fixture(scope="module")

@@ -6,7 +6,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from conftest import WALL_RADIUS_M, wall_centers
+from tests_support import WALL_RADIUS_M, wall_centers
 
 from demobridge_env.pose import Pose
 from demobridge_env.robot import panda_constants as pc

@@ -3,7 +3,14 @@
 from __future__ import annotations
 
 import numpy as np
-from conftest import wall_centers
+
+WALL_RADIUS_M = 0.02
+
+
+def wall_centers() -> np.ndarray:
+    # Wide and tall enough that the only way across is over the top.
+    xs, zs = np.arange(0.15, 0.951, 0.04), np.arange(0.02, 0.501, 0.04)
+    return np.array([[x, 0.0, z] for x in xs for z in zs])
 
 
 def wall_centers_list() -> list[list[float]]:

@@ -2,12 +2,9 @@
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
-from numpy.typing import NDArray
 
 from demobridge_env.demo import Demo
-from demobridge_env.pose import Pose
 from tasks.synthetic.demos import GroundTruth, noisy_synthetic_demo, synthetic_demo
 
 
@@ -21,13 +18,3 @@ def clean_demos() -> dict[str, tuple[Demo, GroundTruth]]:
 @pytest.fixture(scope="session")
 def noisy_demos() -> dict[str, Demo]:
     return {t: noisy_synthetic_demo(t, 1)[0] for t in ("mug_on_plate", "cup_stack", "pour_milk")}
-
-
-def relative(T_world_a: NDArray[np.float64], T_world_b: NDArray[np.float64]) -> NDArray:
-    """``T_a_b`` (4x4) per row of two ``(N, 7)`` pose tracks."""
-    return np.array(
-        [
-            (Pose.from_array(a).inverse() @ Pose.from_array(b)).as_matrix()
-            for a, b in zip(T_world_a, T_world_b, strict=True)
-        ]
-    )

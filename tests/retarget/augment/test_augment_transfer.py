@@ -6,7 +6,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from conftest import relative
+from augment_support import relative
 
 from demobridge_env.pose import Pose
 from retarget.augment import Augmenter, AugmentOptions, make_variants
