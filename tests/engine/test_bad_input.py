@@ -61,7 +61,7 @@ def test_a_malformed_ray_address_is_refused(address: str) -> None:
         check_address(address)
 
 
-def test_the_core_and_the_in_process_path_never_import_ray() -> None:
+def test_the_core_and_the_in_process_path_never_import_ray_or_torch() -> None:
     import subprocess
     import sys
 
@@ -69,6 +69,8 @@ def test_the_core_and_the_in_process_path_never_import_ray() -> None:
         "import sys; from demobridge.cli import build_parser; build_parser()\n"
         "import demobridge.generate, demobridge.augment_cli, demobridge.engine.batch\n"
         "from demobridge.engine.pool import make_pool; make_pool(1).close()\n"
-        "assert 'ray' not in sys.modules, sorted(m for m in sys.modules if 'ray' in m)"
+        "import demobridge_env, tasks.registry, retarget.coordinator.coordinator\n"
+        "heavy = [m for m in ('ray', 'torch', 'lerobot') if m in sys.modules]\n"
+        "assert not heavy, heavy"
     )
     subprocess.run([sys.executable, "-c", code], check=True, timeout=120)
