@@ -166,16 +166,11 @@ def export_rollouts(
     """
     root = Path(root)
     names = _names(rollouts, sources)
-    spec, fps = _check_rollouts(rollouts, names, cameras, image_size, environment_state)
+    spec, fps, existing = _prepare(
+        rollouts, names, repo_id, root, cameras, resume, image_size, environment_state,
+        control_mode, normalize_actions,
+    )  # fmt: skip
     given = _check_frames(rollouts, names, frames, spec)
-    spec = replace(spec, control_mode=control_mode, normalize_actions=normalize_actions)
-    for rollout in rollouts:  # before anything is written: every rollout must convert
-        spec.episode_actions(rollout)
-    existing = _check_root(root, repo_id, resume)
-    if existing:
-        journal.recover(root)
-        _check_compatible(root, spec, fps)
-        _check_provenance(root)
 
     known = {rec["fingerprint"] for rec in load_provenance(root)} if existing else set()
     start = time.perf_counter()
@@ -467,16 +462,36 @@ def check_export(
 ) -> None:
     """Every check :func:`export_rollouts` makes before writing, without writing: for an
     export that will be made in several calls (episodes rendered elsewhere)."""
-    root = Path(root)
-    names = _names(rollouts, sources)
+    _prepare(
+        rollouts, _names(rollouts, sources), repo_id, Path(root), cameras, resume, image_size,
+        environment_state, control_mode, normalize_actions,
+    )  # fmt: skip
+
+
+def _prepare(
+    rollouts: Sequence[Rollout],
+    names: Sequence[str],
+    repo_id: str,
+    root: Path,
+    cameras: Sequence[str],
+    resume: bool,
+    image_size: tuple[int, int],
+    environment_state: bool,
+    control_mode: str,
+    normalize_actions: bool,
+) -> tuple[FeatureSpec, int, bool]:
+    """Every check before anything is written: (feature spec, fps, the dataset exists).
+    An existing dataset has an interrupted episode rolled back first."""
     spec, fps = _check_rollouts(rollouts, names, cameras, image_size, environment_state)
     spec = replace(spec, control_mode=control_mode, normalize_actions=normalize_actions)
-    for rollout in rollouts:
+    for rollout in rollouts:  # every rollout must convert to the chosen action mode
         spec.episode_actions(rollout)
-    if _check_root(root, repo_id, resume):
+    existing = _check_root(root, repo_id, resume)
+    if existing:
         journal.recover(root)
         _check_compatible(root, spec, fps)
         _check_provenance(root)
+    return spec, fps, existing
 
 
 def check_dataset_root(root: Path, repo_id: str, resume: bool) -> None:

@@ -10,7 +10,7 @@ run a killed driver left 'running'.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -86,7 +86,7 @@ def run_batch(
         for job in jobs:
             store.start_run(job.run_id, "queued")
     with tqdm(total=len(jobs), desc="retarget", unit="run", disable=not progress) as bar:
-        for result in _results(pool, jobs):
+        for result in pool.imap(jobs):
             name = names.get(result.run_id, str(result.run_id))
             outcome = _record(result, name, groups.get(result.run_id, name), store)
             if result.result is not None and result.run_id in run_dirs:
@@ -110,10 +110,6 @@ def run_batch(
     report.wall_s = time.perf_counter() - start
     report.encode_s = sink.encode_s if sink is not None else 0.0
     return report
-
-
-def _results(pool: Pool, jobs: list[Job]) -> Iterator[JobResult]:
-    yield from pool.imap(jobs)
 
 
 def _record(result: JobResult, name: str, group: str, store: Store | None) -> Outcome:

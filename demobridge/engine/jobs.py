@@ -90,6 +90,20 @@ def worker_name() -> str:
     return f"{socket.gethostname()}:{os.getpid()}"
 
 
+def render_frames(
+    env: DemoBridgeEnv, rollout: Rollout, cameras: tuple[str, ...]
+) -> dict[str, np.ndarray]:
+    """Every camera at every step of ``rollout``, rendered by ``env`` (built with those
+    cameras) from the stored physics states: the frames a dataset stores."""
+    frames: dict[str, list[np.ndarray]] = {c: [] for c in cameras}
+    for t in range(rollout.num_steps):
+        env.set_state(rollout.state(t))
+        pixels = env.observe()["pixels"]
+        for c in cameras:
+            frames[c].append(pixels[c])
+    return {c: np.stack(v) for c, v in frames.items()}
+
+
 class SceneService:
     """The env, coordinator (with its planner) and render env of one scene, built once."""
 
@@ -144,14 +158,7 @@ class SceneService:
                 obs_type="pixels_agent_pos", cameras=list(cameras), image_size=key[1]
             )
             self._render[key] = cast(DemoBridgeEnv, env.unwrapped)
-        env = self._render[key]
-        frames: dict[str, list[np.ndarray]] = {c: [] for c in cameras}
-        for t in range(rollout.num_steps):
-            env.set_state(rollout.state(t))
-            pixels = env.observe()["pixels"]
-            for c in cameras:
-                frames[c].append(pixels[c])
-        return {c: np.stack(v) for c, v in frames.items()}
+        return render_frames(self._render[key], rollout, cameras)
 
     def close(self) -> None:
         if self._coordinator is not None:

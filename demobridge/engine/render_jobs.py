@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, Any, ClassVar, cast
 
 from tqdm import tqdm
 
-from demobridge.engine.jobs import JobResult, worker_name
+from demobridge.engine.jobs import JobResult, render_frames, worker_name
 from demobridge.engine.pool import make_pool
 from demobridge_env.env import DemoBridgeEnv
 from retarget.rollout import Rollout
@@ -55,16 +55,8 @@ class RenderService:
         self.env = cast(DemoBridgeEnv, env.unwrapped)
 
     def run(self, job: RenderJob) -> JobResult:
-        import numpy as np
-
         start = time.perf_counter()
-        frames: dict[str, list[Any]] = {c: [] for c in job.cameras}
-        for t in range(job.rollout.num_steps):
-            self.env.set_state(job.rollout.state(t))
-            pixels = self.env.observe()["pixels"]
-            for c in job.cameras:
-                frames[c].append(pixels[c])
-        out = {c: np.stack(v) for c, v in frames.items()}
+        out = render_frames(self.env, job.rollout, job.cameras)
         elapsed = time.perf_counter() - start
         return JobResult(job.run_id, None, frames=out, times_s={"rendering": elapsed},
                          worker=worker_name())  # fmt: skip
