@@ -53,6 +53,11 @@ tracking:
   max_rotation_step_deg: 25.0  # a frame turning more than this from the prediction is invalid
   touch_m: 0.05            # a hand keypoint this near the object may be moving it ...
   rest_tolerance_m: 0.015  # ... else, this near the table, it is refined standing on it
+  max_violation: 0.3       # free-space test: a pose whose camera-facing surface the camera sees
+                           # through (depth farther than the model) this much is rejected
+  violation_weight: 1.0    # its weight against the ICP cost when predictions compete
+  bridge_s: 1.0            # a held object hidden this long follows the hand; then it is lost
+  hand_silhouette: true    # drop the depth pixels the hand's 2D silhouette covers
 hands:
   backend: mediapipe       # or synthetic (reads hand_landmarks_2d.npz)
   options: {}

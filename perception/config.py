@@ -134,8 +134,17 @@ class TrackingConfig:
     max_rotation_step_deg: float = 25.0  # a larger turn from the prediction is rejected
     touch_m: float = 0.05  # a hand keypoint this near the surface may be moving the object
     rest_tolerance_m: float = 0.015  # untouched and this near the table: standing on it
+    max_violation: float = 0.3  # a pose the camera sees through this much is rejected
+    violation_weight: float = 1.0  # the free-space violation's weight against the ICP cost
+    bridge_s: float = 1.0  # at most this long a held object follows the hand unseen
+    hand_silhouette: bool = True  # drop the pixels the hand's 2D silhouette covers
 
     def __post_init__(self) -> None:
+        _unit("max_violation", self.max_violation)
+        if self.violation_weight < 0:
+            raise ValueError(f"violation_weight must be >= 0, got {self.violation_weight}")
+        if self.bridge_s < 0:
+            raise ValueError(f"bridge_s must be >= 0, got {self.bridge_s}")
         _positive("rotation_sigma_deg", self.rotation_sigma_deg)
         _positive("point_sigma_m", self.point_sigma_m)
         _positive("max_rotation_step_deg", self.max_rotation_step_deg)

@@ -33,7 +33,8 @@ from perception.masks import Prompt, check_prompts
 from perception.outputs import SceneParts, build_demo, stereo_camera, write_scene
 from perception.overlay import draw_frame, write_video
 from perception.recording import open_recording
-from perception.tracking import ObjectTrack, track_object
+from perception.objects_stage import FrameSource, track_all
+from perception.tracking import ObjectTrack
 
 Progress = Callable[[str, int], Callable[[], None]]  # (stage, total) -> tick
 QA_FORMAT_VERSION = 1
@@ -133,7 +134,7 @@ def perceive(request: PerceiveRequest, progress: Progress = _no_progress) -> dic
     with run.stage("masks"):
         masks = stages.masks_stage(run, masks_key, left[ref], depth[ref], K, T_world_cam)
     with run.stage("hands"):
-        hands_key = make_key(depth_key, cfg.hands)
+        hands_key = make_key(depth_key, cfg.hands, "refined-v2")
         hands = stages.hands_stage(run, hands_key, left, right, geo, depth)
     kp_cam = np.asarray(hands["keypoints_cam"], np.float64)
     hand_world = T_world_cam.transform_points(np.nan_to_num(kp_cam).reshape(-1, 3))
@@ -145,33 +146,12 @@ def perceive(request: PerceiveRequest, progress: Progress = _no_progress) -> dic
         models, first, info = stages.geometry_stage(
             run, geo_key, meshes, masks, depth[ref], K, T_world_cam
         )
-    points_at = stages.points_world_at(depth, K, T_world_cam)
     with run.stage("objects"):
-        tracks: dict[str, ObjectTrack] = {}
-
-        def others_of(name: str) -> Callable[[int], list[tuple[Any, NDArray[np.float64]]]]:
-            def at(i: int) -> list[tuple[Any, NDArray[np.float64]]]:
-                return [
-                    (m[0], tracks[n].T_world_object[i] if n in tracks else first[n])
-                    for n, m in models.items()
-                    if n != name
-                ]
-
-            return at
-
-        for name, model in models.items():
-            tracks[name] = track_object(
-                model[0],
-                first[name],
-                ref,
-                recording.num_frames,
-                points_at,
-                lambda i: hand_world[i],
-                cfg.tracking,
-                2 * cfg.table.inlier_m,
-                progress(f"track {name}", recording.num_frames),
-                others_of(name),
-            )
+        source = FrameSource(depth, K, T_world_cam, hands, cfg.tracking.hand_silhouette)
+        tracks = track_all(
+            {n: m[0] for n, m in models.items()}, first, source, hand_world, cfg.tracking,
+            2 * cfg.table.inlier_m, ref, recording.fps, progress,
+        )  # fmt: skip
     with run.stage("outputs"):
         objects = _object_specs(request, models, tracks, first)
         camera = stereo_camera(T_world_cam, geo)
@@ -206,19 +186,35 @@ def perceive(request: PerceiveRequest, progress: Progress = _no_progress) -> dic
             "right": float(np.mean(hands["right_detected"])),
         },
         "hand_valid_rate": float(np.mean(hands["valid"])),
+        "hand_landmark_confidence": [round(float(c), 2) for c in np.mean(hands["confidence"], 0)],
         "objects": {
             n: {
                 "fitness_median": float(np.median(t.fitness[t.valid])) if t.valid.any() else 0.0,
                 "lost_spans": t.lost_spans(),
+                "bridged_spans": t.bridged_spans(),
                 "valid_rate": float(t.valid.mean()),
                 "first_fit": {k: v for k, v in info[n].items() if k != "T_world_object"},
             }
             for n, t in tracks.items()
         },
+        "notes": _notes(tracks, recording.fps, cfg.tracking.bridge_s),
         "times_s": run.times,
     }
     stages.write_json(request.out / "perception.json", report)
     return report
+
+
+def _notes(tracks: dict[str, ObjectTrack], fps: float, bridge_s: float) -> list[str]:
+    """A line per span an object was lost for longer than tracking can bridge."""
+    notes = []
+    for name, track in tracks.items():
+        for a, b in track.lost_spans():
+            if (b - a + 1) / fps > bridge_s:
+                notes.append(
+                    f"{name}: not tracked over frames {a}-{b} ({(b - a + 1) / fps:.1f} s, longer "
+                    f"than tracking.bridge_s = {bridge_s} s); those frames are invalid"
+                )
+    return notes
 
 
 def _object_specs(

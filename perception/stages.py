@@ -71,20 +71,6 @@ def table_stage(
     return T, plane.offset, plane.inlier_fraction
 
 
-def points_world_at(
-    depth: NDArray[np.float16], K: NDArray[np.float64], T_world_cam: Pose, stride: int = 2
-) -> Callable[[int], NDArray[np.float64]]:
-    """Frame ``i``'s depth points in the world frame, every ``stride``-th pixel."""
-    T = T_world_cam.as_matrix()
-
-    def at(i: int) -> NDArray[np.float64]:
-        d = np.full(depth.shape[1:], np.nan, np.float32)
-        d[::stride, ::stride] = depth[i, ::stride, ::stride]
-        return np.asarray(backproject(d, K) @ T[:3, :3].T + T[:3, 3])
-
-    return at
-
-
 def _above_table_image(
     depth: NDArray[np.float32], K: NDArray[np.float64], T_world_cam: Pose, inlier_m: float
 ) -> NDArray[np.bool_]:
@@ -127,7 +113,8 @@ def hands_stage(
     geometry: RectifiedGeometry,
     depth: NDArray[np.float16],
 ) -> dict[str, Any]:
-    names = ("keypoints_cam", "valid", "left_2d", "right_2d", "left_detected", "right_detected")
+    names = ("keypoints_cam", "valid", "left_2d", "right_2d", "left_detected", "right_detected",
+             "confidence")  # fmt: skip
     if run.cache.hit("hands", key) is not None:
         with np.load(run.cache.path("hands", "npz")) as data:
             return {n: data[n] for n in names}
@@ -150,6 +137,7 @@ def hands_stage(
         "right_2d": tracks.landmarks_2d["right"],
         "left_detected": tracks.detected["left"],
         "right_detected": tracks.detected["right"],
+        "confidence": tracks.confidence,
     }
     path = run.cache.path("hands", "npz")
     path.parent.mkdir(parents=True, exist_ok=True)

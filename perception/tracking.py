@@ -1,38 +1,41 @@
-"""Object 6D tracking over the recording: frame-to-frame point-to-plane ICP with a gate.
+"""Object 6D tracking over the recording, through the hand's grasp.
 
-Each frame, the depth points within ``search_radius_m`` of the object's predicted position
-(its last good pose moved on at its last velocity) are taken, minus the table (points within
-``table_inlier_m`` of ``z = 0``) and minus the points within ``hand_clearance_m`` of any tracked
-hand keypoint (the hand occludes and touches the object; its points would drag the fit). ICP
-refines the pose in two rounds, a wide correspondence distance then the configured one.
+Each frame starts from predictions of the object's pose: its last good pose moved on at its
+last velocity and, while a hand touches it, the pose the hand's own motion carries it to (the
+object's pose in the hand frame, ``perception.hand_motion``, kept from the last good frame).
+The depth points near the prediction are taken, minus the table, the points on other
+objects, the pixels the hand's silhouette covers (``perception.hand_mask``, drawn from its
+2D landmarks) and the points within ``hand_clearance_m`` of a hand keypoint. ICP refines
+each prediction (``track_steps.step``); a refinement passes the gate on its fitness,
+residual, point count and turn, and then on the free-space test (``perception.visibility``):
+a pose whose camera-facing surface the camera sees through (depth farther than the model)
+by more than ``max_violation`` is rejected. The pass with the lowest truncated cost plus
+``violation_weight`` times its violation is the frame's pose.
 
-The gate: a frame whose fitness is below ``min_fitness``, whose residual is above
-``max_residual_m``, or that has fewer than ``min_points`` points is invalid, and the pose is
-held. Every ``lost_after`` invalid frames in a row the object is re-detected within
-``search_radius_m``: yaw hypotheses about the last good pose's vertical axis, each refined by
-ICP, the best taken if it passes the gate. Depth points on the other objects (at their
-tracked or first poses) are dropped too. The validity mask marks the frames whose pose
-passed the gate.
+A frame where no prediction passes is bridged when the cause is plain: an object that no
+hand touches and that stands on the table stays where it stands, and a held object follows
+the hand, for at most ``bridge_s`` seconds; the frame is valid and marked bridged. Past that,
+or with nothing to follow, the frame is invalid, the pose is held, and every ``lost_after``
+invalid frames in a row the object is re-detected around the hand's prediction and the last
+good pose (``track_steps.redetect``). Spans bridged or lost are reported per object.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass
+import os, sys
+_DEBUG = bool(os.environ.get('TRACK_DEBUG'))
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.spatial import cKDTree
-from scipy.spatial.transform import Rotation
 
+from demobridge_env.pose import Pose
 from perception.config import TrackingConfig
 from perception.geometry.fit import resting_pose
-from perception.geometry.icp import IcpResult, ObjectModel, icp, truncated_cost
-
-MAX_POINTS = 1500
-_REDETECT_YAWS = 12
-AMBIGUITY_MARGIN = 0.15
-DISTINCT_M = 0.01
+from perception.geometry.icp import IcpResult, ObjectModel, truncated_cost
+from perception.track_steps import Others, redetect, select_points, step, touched
+from perception.visibility import FrameView, visibility
 
 
 @dataclass(frozen=True)
@@ -41,161 +44,105 @@ class ObjectTrack:
     valid: NDArray[np.bool_]  # (T,)
     fitness: NDArray[np.float64]  # (T,)
     residual_m: NDArray[np.float64]  # (T,)
+    bridged: NDArray[np.bool_] | None = None  # (T,) valid, but predicted, not measured
 
     def lost_spans(self) -> list[list[int]]:
         """``[first, last]`` frame ranges where the track was not valid."""
-        spans: list[list[int]] = []
-        for i, ok in enumerate(self.valid):
-            if ok:
-                continue
-            if spans and spans[-1][1] == i - 1:
-                spans[-1][1] = i
-            else:
-                spans.append([i, i])
-        return spans
+        return _spans(~self.valid)
+
+    def bridged_spans(self) -> list[list[int]]:
+        return _spans(self.bridged) if self.bridged is not None else []
 
 
-Others = Callable[[int], Sequence[tuple[ObjectModel, NDArray[np.float64]]]]
+def _spans(mask: NDArray[np.bool_]) -> list[list[int]]:
+    spans: list[list[int]] = []
+    for i, on in enumerate(mask):
+        if not on:
+            continue
+        if spans and spans[-1][1] == i - 1:
+            spans[-1][1] = i
+        else:
+            spans.append([i, i])
+    return spans
 
 
-def select_points(
-    points_world: NDArray[np.float64],
-    centre: NDArray[np.float64],
-    radius_m: float,
-    hand_world: NDArray[np.float64] | None,
-    config: TrackingConfig,
-    table_inlier_m: float,
-    rng: np.random.Generator,
-    others: Sequence[tuple[ObjectModel, NDArray[np.float64]]] = (),
-) -> NDArray[np.float64]:
-    """The depth points that may belong to the object near ``centre``."""
-    near = np.linalg.norm(points_world - centre, axis=1) < radius_m
-    pts = points_world[near & (points_world[:, 2] > table_inlier_m)]
-    if hand_world is not None and len(pts):
-        hand = hand_world[np.isfinite(hand_world).all(axis=1)]
-        if len(hand):
-            d, _ = cKDTree(hand).query(pts)
-            pts = pts[d > config.hand_clearance_m]
-    for model, T in others:  # drop the points on the other objects
-        if len(pts):
-            d, _ = model.tree.query((pts - T[:3, 3]) @ T[:3, :3], distance_upper_bound=0.01)
-            pts = pts[~np.isfinite(d)]
-    if len(pts) > MAX_POINTS:
-        pts = pts[rng.choice(len(pts), MAX_POINTS, replace=False)]
-    return pts
+HOLD_BLEND = 0.15
+BELOW_TABLE_M = 0.005  # a pose sinking deeper into the table is not a pose
 
 
-def _rotation_prior(config: TrackingConfig) -> float:
-    return float((config.point_sigma_m / np.radians(config.rotation_sigma_deg)) ** 2)
+def _blend(T_a: NDArray, T_b: NDArray, s: float) -> NDArray[np.float64]:
+    """``T_a`` moved a share ``s`` of the way to ``T_b``."""
+    return (Pose.from_matrix(T_a).interpolate(Pose.from_matrix(T_b), s)).as_matrix()
 
 
-def _refine(
-    model: ObjectModel, pts: NDArray, T0: NDArray, config: TrackingConfig, prior: bool = True
-) -> IcpResult:
-    lam = _rotation_prior(config) if prior else 0.0
-    wide = icp(model, pts, T0, 5, 3.0 * config.max_correspondence_m, rotation_prior_m2=lam)
-    return icp(
-        model,
-        pts,
-        wide.T_world_object,
-        config.icp_iterations,
-        config.max_correspondence_m,
-        rotation_prior_m2=lam,
-    )
+@dataclass
+class _State:
+    last: NDArray[np.float64]
+    velocity: NDArray[np.float64]
+    T_hand_object: NDArray[np.float64] | None = None
+    misses: int = 0
+    bridged: int = 0
 
 
-def _turn_deg(T_a: NDArray, T_b: NDArray) -> float:
-    cos = (np.trace(T_a[:3, :3].T @ T_b[:3, :3]) - 1.0) / 2.0
-    return float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))))
+class _Frame:
+    """One frame's inputs to the tracker."""
 
+    def __init__(
+        self, model: ObjectModel, config: TrackingConfig, hand: NDArray | None,
+        hand_T: NDArray | None, view: FrameView | None,
+    ) -> None:  # fmt: skip
+        self.model, self.config, self.hand, self.view = model, config, hand, view
+        self.hand_T = hand_T if hand_T is not None and np.isfinite(hand_T).all() else None
 
-def _passes(result: IcpResult, n_points: int, config: TrackingConfig) -> bool:
-    return (
-        n_points >= config.min_points
-        and result.fitness >= config.min_fitness
-        and result.residual_m <= config.max_residual_m
-    )
+    def penalty(self, T: NDArray) -> float:
+        """The free-space violation, weighted; ``inf`` for a pose the camera sees through
+        too much or that sinks into the table."""
+        low = float((self.model.points[::10] @ T[2, :3] + T[2, 3]).min())
+        if low < -BELOW_TABLE_M:
+            return float("inf")
+        if self.view is None:
+            return 0.0
+        vis = visibility(self.model, T, self.view)
+        if vis.violation > self.config.max_violation:
+            return float("inf")
+        return self.config.violation_weight * vis.violation
 
-
-def _shape_moved_m(model: ObjectModel, T_a: NDArray, T_b: NDArray) -> float:
-    """How far the shape moves between two poses: the 95th percentile distance of the model's
-    points at ``T_b`` to its surface at ``T_a`` (about 0 for a symmetry; a handle's
-    displacement for a mug turned about its axis, which a mean would dilute)."""
-    pts = model.points @ (T_a[:3, :3].T @ T_b[:3, :3]).T + T_a[:3, :3].T @ (T_b[:3, 3] - T_a[:3, 3])
-    d, _ = model.tree.query(pts)
-    return float(np.percentile(d, 95))
-
-
-def _redetect(
-    model: ObjectModel, pts: NDArray, last: NDArray, config: TrackingConfig
-) -> IcpResult | None:
-    """The best yaw hypothesis about ``last``, or None when two hypotheses that pass the gate
-    explain the points about as well (within ``AMBIGUITY_MARGIN`` of the cost) but put the
-    object's shape in different places (``_shape_moved_m`` over ``DISTINCT_M``): the yaw of
-    a round body whose handle is hidden, say. A true symmetry (the shape does not move) is
-    not ambiguous: its hypotheses are the same shape."""
-    centre = np.median(pts, axis=0) - last[:3, :3] @ model.points.mean(axis=0)
-    hypotheses = [_refine(model, pts, last, config, prior=False)]
-    for yaw in np.linspace(0.0, 2 * np.pi, _REDETECT_YAWS, endpoint=False):
-        T0 = last.copy()
-        T0[:3, :3] = Rotation.from_euler("z", yaw).as_matrix() @ last[:3, :3]
-        T0[:3, 3] = centre
-        hypotheses.append(_refine(model, pts, T0, config, prior=False))
-    passing = [h for h in hypotheses if _passes(h, len(pts), config)]
-    if not passing:
-        return None
-    c = config.max_correspondence_m
-    costs = [truncated_cost(model, pts, h.T_world_object, c) for h in passing]
-    best = int(np.argmin(costs))
-    for h, cost in zip(passing, costs, strict=True):
-        close = cost <= costs[best] * (1.0 + AMBIGUITY_MARGIN) + 1e-9
-        if (
-            close
-            and _shape_moved_m(model, passing[best].T_world_object, h.T_world_object) > DISTINCT_M
-        ):
+    def hand_prediction(self, state: _State) -> NDArray | None:
+        if self.hand_T is None or state.T_hand_object is None:
             return None
-    return passing[best]
+        return np.asarray(self.hand_T @ state.T_hand_object)
 
 
-def _touched(model: ObjectModel, T: NDArray, hand_world: NDArray | None, touch_m: float) -> bool:
-    if hand_world is None:
-        return False
-    hand = hand_world[np.isfinite(hand_world).all(axis=1)]
-    if not len(hand):
-        return False
-    d, _ = model.tree.query((hand - T[:3, 3]) @ T[:3, :3])
-    return bool(d.min() < touch_m)
+def _bridge(
+    frame: _Frame, state: _State, by_hand: NDArray | None, held: bool
+) -> NDArray | None:
+    """The pose of a frame no fit explains: where the hand carries it, or (standing on the
+    table) where it stood, whichever the camera's view contradicts less; None when the view
+    rules both out, or when nothing suggests either."""
+    options = [] if by_hand is None else [by_hand]
+    cfg = frame.config
+    if resting_pose(frame.model, state.last, cfg.rest_tolerance_m) is not None:
+        options.append(state.last)
+    scored = [(frame.penalty(T), k, T) for k, T in enumerate(options)]
+    scored = [x for x in scored if np.isfinite(x[0])]
+    return min(scored, key=lambda x: (x[0], x[1]))[2] if scored else None
 
 
-def _step(
-    model: ObjectModel,
-    pts: NDArray,
-    pred: NDArray,
-    hand_world: NDArray | None,
-    config: TrackingConfig,
-) -> IcpResult | None:
-    """The frame's pose from the prediction, or None when it fails the gate or turns more
-    than ``max_rotation_step_deg`` from the prediction. An object that no hand touches and
-    that stands within ``rest_tolerance_m`` of the table is refined standing on it."""
-    lam = _rotation_prior(config)
-    c, iterations = config.max_correspondence_m, config.icp_iterations
-    rest = resting_pose(model, pred, config.rest_tolerance_m)
-    if rest is not None and not _touched(model, pred, hand_world, config.touch_m):
-        standing = icp(model, pts, rest, iterations, c, dofs="resting", rotation_prior_m2=lam)
-        if _passes(standing, len(pts), config) and _turn_deg(pred, standing.T_world_object) < 1:
-            return standing  # still standing where it stood: the cheap path
-    result = _refine(model, pts, pred, config)
-    if not _passes(result, len(pts), config):
-        return None
-    if _turn_deg(pred, result.T_world_object) > config.max_rotation_step_deg:
-        return None
-    if _touched(model, result.T_world_object, hand_world, config.touch_m):
-        return result
-    rest = resting_pose(model, result.T_world_object, config.rest_tolerance_m)
-    if rest is None:
-        return result
-    standing = icp(model, pts, rest, iterations, c, dofs="resting", rotation_prior_m2=lam)
-    return standing if _passes(standing, len(pts), config) else result
+def _best(frame: _Frame, pts: NDArray, predictions: list[NDArray]) -> IcpResult | None:
+    """The passing fit with the lowest weighted truncated cost plus free-space penalty."""
+    c = frame.config.max_correspondence_m
+    best: tuple[float, IcpResult] | None = None
+    for k, pred in enumerate(predictions):
+        for result, weight in step(frame.model, pts, pred, frame.hand, frame.config):
+            cost = weight * truncated_cost(frame.model, pts, result.T_world_object, c)
+            pen = frame.penalty(result.T_world_object)
+            if _DEBUG:
+                print("   cand", k, weight, round(cost, 4), round(pen, 4),
+                      np.round(result.T_world_object[:3, 3] * 1000), file=sys.stderr)
+            cost += pen
+            if np.isfinite(cost) and (best is None or cost < best[0]):
+                best = (cost, result)
+    return best[1] if best is not None else None
 
 
 def track_object(
@@ -209,45 +156,91 @@ def track_object(
     table_inlier_m: float,
     progress: Callable[[], None] | None = None,
     others: Others | None = None,
+    view_at: Callable[[int], FrameView | None] | None = None,
+    hand_frames: NDArray[np.float64] | None = None,
+    fps: float = 30.0,
 ) -> ObjectTrack:
     """Track from ``reference_frame`` forwards to the end and backwards to frame 0.
 
     ``others(i)`` gives the other objects' models and poses at frame ``i``; depth points on
     them are dropped, so a neighbouring object does not pull the fit or fail the gate.
+    ``view_at(i)`` gives the frame's depth map as the camera saw it (for the free-space
+    test) and ``hand_frames`` the world-from-hand transforms ``(T, 4, 4)`` (NaN where
+    unknown; for the held-object prediction); either may be None.
     """
     poses = np.tile(T_world_object0, (num_frames, 1, 1))
     valid = np.zeros(num_frames, bool)
+    bridged = np.zeros(num_frames, bool)
     fitness, residual = np.zeros(num_frames), np.full(num_frames, np.inf)
     reach = float(np.max(np.linalg.norm(model.points - model.points.mean(axis=0), axis=1)))
     rng = np.random.default_rng(0)
+    max_bridge = int(round(config.bridge_s * fps))
     for order in (range(reference_frame, num_frames), range(reference_frame - 1, -1, -1)):
-        last, misses = T_world_object0.copy(), 0
-        velocity: NDArray[np.float64] = np.zeros(3)
+        state = _State(T_world_object0.copy(), np.zeros(3))
         for i in order:
-            pred = last.copy()
-            pred[:3, 3] += velocity
-            centre = pred[:3, :3] @ model.points.mean(axis=0) + pred[:3, 3]
-            redetect = misses > 0 and misses % config.lost_after == 0
-            radius = reach + (config.search_radius_m if redetect else 0.02)
-            near = others(i) if others is not None else ()
             hand = hand_at(i)
+            frame = _Frame(
+                model, config, hand, hand_frames[i] if hand_frames is not None else None,
+                view_at(i) if view_at is not None else None,
+            )  # fmt: skip
+            pred = state.last.copy()
+            pred[:3, 3] += state.velocity
+            held = touched(model, pred, hand, config.touch_m)
+            by_hand = frame.hand_prediction(state) if held else None
+            standing = resting_pose(model, pred, config.rest_tolerance_m) is not None
+            if by_hand is None:
+                predictions = [pred]
+            elif standing:
+                predictions = [pred, by_hand]
+            else:  # carried: the hand's motion predicts it; the points refine that
+                predictions = [by_hand]
+            redetecting = state.misses > 0 and state.misses % config.lost_after == 0
+            centres = [p[:3, :3] @ model.points.mean(axis=0) + p[:3, 3] for p in predictions]
+            spread = float(np.linalg.norm(centres[-1] - centres[0]))
+            radius = reach + spread + (config.search_radius_m if redetecting else 0.02)
+            near = others(i) if others is not None else ()
             pts = select_points(
-                points_at(i), centre, radius, hand, config, table_inlier_m, rng, near
-            )
+                points_at(i), (centres[0] + centres[-1]) / 2, radius, hand, config,
+                table_inlier_m, rng, near,
+            )  # fmt: skip
             result: IcpResult | None = None
             if len(pts) >= config.min_points:
-                result = _step(model, pts, pred, hand, config)
-                if redetect and result is None:
-                    result = _redetect(model, pts, last, config)
+                result = _best(frame, pts, predictions)
+                if redetecting and result is None:
+                    seeds = [by_hand] if by_hand is not None else []
+                    result = redetect(model, pts, state.last, config, seeds, frame.penalty)
             if result is not None:
-                velocity = result.T_world_object[:3, 3] - last[:3, 3]
-                last, misses = result.T_world_object, 0
+                T = result.T_world_object
+                state.velocity = T[:3, 3] - state.last[:3, 3]
+                state.last, state.misses, state.bridged = T, 0, 0
                 valid[i] = True
                 fitness[i], residual[i] = result.fitness, result.residual_m
+            elif state.misses == 0 and state.bridged < max_bridge and (
+                bridge := _bridge(frame, state, by_hand, held)
+            ) is not None:
+                state.velocity = bridge[:3, 3] - state.last[:3, 3]
+                state.last = bridge
+                state.bridged += 1
+                valid[i] = bridged[i] = True
             else:
-                misses += 1
-                velocity = np.zeros(3)
-            poses[i] = last
+                state.misses += 1
+                state.velocity = np.zeros(3)
+            if valid[i] and frame.hand_T is not None and touched(
+                model, state.last, hand, config.touch_m
+            ):
+                seen = np.linalg.inv(frame.hand_T) @ state.last
+                lifted = resting_pose(model, state.last, config.rest_tolerance_m) is None
+                if state.T_hand_object is None or not lifted:
+                    state.T_hand_object = seen  # (re)grasping: the latest relation holds
+                elif not bridged[i]:  # held: a slow average, so one poor fit cannot turn it
+                    state.T_hand_object = _blend(state.T_hand_object, seen, HOLD_BLEND)
+            elif not held and hand is not None and np.isfinite(hand).all():
+                state.T_hand_object = None  # the hand is seen, away from the object
+            if _DEBUG:
+                print(i, len(pts), len(predictions), "res" if result is not None else "none",
+                      "bridged" if bridged[i] else "", state.misses, held,
+                      frame.hand_T is not None, state.T_hand_object is not None, file=sys.stderr)
+            poses[i] = state.last
             if progress is not None:
                 progress()
-    return ObjectTrack(poses, valid, fitness, residual)
+    return ObjectTrack(poses, valid, fitness, residual, bridged)

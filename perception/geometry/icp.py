@@ -19,11 +19,12 @@ from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
-Dofs = Literal["full", "upright", "resting"]
+Dofs = Literal["full", "upright", "resting", "sliding"]
 _DOF_COLUMNS: dict[str, list[int]] = {
     "full": [0, 1, 2, 3, 4, 5],  # (omega, v) in the object frame
     "upright": [2, 3, 4, 5],
     "resting": [2, 3, 4],
+    "sliding": [3, 4],
 }
 
 
@@ -104,7 +105,8 @@ def icp(
 
     ``dofs``: ``full`` (6-DoF), ``upright`` (yaw and translation: the object stays standing)
     or ``resting`` (yaw and the horizontal translation: the object stays standing on the
-    table at its height; the start must be upright). ``rotation_prior_m2`` adds
+    table at its height; the start must be upright) or ``sliding`` (the horizontal
+    translation only). ``rotation_prior_m2`` adds
     ``rotation_prior_m2 * |theta|^2`` (``theta`` the rotation away from the start) to the sum
     of squared residuals: ``(point_sigma / rotation_sigma)^2``, so a rotation the points do
     not observe (the yaw of a round body whose handle is hidden)

@@ -6,10 +6,10 @@ the two detections disagree and the left view's lookup replaces the whole frame.
 in one view only, look its landmarks up in the depth map (``depth_lookup``). A frame is valid
 when all 21 joints got a point and no bone is longer than a hand's (a gross-error gate).
 
-Temporal filtering and bone-length repair are not done here: the retarget side already runs
-``filter_demo`` (gap filling, spike removal, smoothing) and ``repair_skeleton`` on every demo
-it loads (``retarget.events.phases.extract_events``, ``retarget.baselines.common``), and it
-fills the frames marked invalid here by interpolation.
+Then ``refine.refine_hand`` fuses the depth map into the triangulated depth, filters each
+joint over time (filling gaps of a few frames) and holds every bone at the person's length,
+and gives each landmark a confidence. The retarget side still runs ``filter_demo`` and
+``repair_skeleton`` on every demo it loads, and fills the frames left invalid here.
 """
 
 from __future__ import annotations
@@ -24,6 +24,7 @@ from numpy.typing import ArrayLike, NDArray
 from perception.hands.backend import NUM_LANDMARKS, HandBackend, View, make_backend
 from perception.hands.depth_lookup import check_depth, lift_left, lift_right
 from perception.hands.errors import HandTrackingError, NoHandError
+from perception.hands.refine import refine_hand
 from perception.hands.triangulation import RectifiedPair, lift_stereo
 
 DepthAt = Callable[[int], NDArray[np.float64]]
@@ -36,6 +37,7 @@ class LiftConfig:
     max_epipolar_px: float = 5.0  # rows of one joint may differ by this much (both views noisy)
     depth_half_window_px: int = 2  # the depth lookup's median window is 5 x 5
     max_bone_m: float = 0.15  # longer than any bone of a human hand
+    refine: bool = True  # depth fusion, temporal filter and fixed bones (``refine``)
 
     def __post_init__(self) -> None:
         problems = [
@@ -56,6 +58,7 @@ class HandTracks:
     landmarks_2d: dict[str, NDArray[np.float64]]  # view -> (T, 21, 2) px, NaN where missing
     detected: dict[str, NDArray[np.bool_]]  # view -> (T,)
     lifted_by: NDArray[np.str_]  # (T,) stereo, depth_left, depth_right, rejected or none
+    confidence: NDArray[np.float64]  # (T, 21) per landmark, 0 (missing) to 1 (depth-fused)
     detection_rate: dict[str, float] = field(init=False)
 
     def __post_init__(self) -> None:
@@ -130,15 +133,13 @@ def _lift(
         else:
             points[t], ok[t] = lift_right(pair, depth, uv["right"][t], h)
             lifted_by[t] = "depth_right"
-    valid = ok.all(axis=1)
     bones = np.linalg.norm(points[:, 1:] - points[:, PARENTS[1:]], axis=-1)
     with np.errstate(invalid="ignore"):
-        too_long = valid & (bones > config.max_bone_m).any(axis=1)
+        too_long = (bones > config.max_bone_m).any(axis=1)
     lifted_by[too_long] = "rejected"
-    valid &= ~too_long
-    lifted_by[~valid & (lifted_by != "rejected")] = "none"
-    points[~valid] = np.nan
-    return points, valid, lifted_by
+    ok[too_long] = False
+    points[~ok] = np.nan
+    return points, ok, lifted_by
 
 
 def track_hands(
@@ -181,7 +182,15 @@ def track_hands(
         raise NoHandError(
             f"no hand in any of the {count} frames of either view (backend {backend!r})"
         )
-    points, valid, lifted_by = _lift(pair, uv, found, depth_at, size[0], config)
+    points, ok, lifted_by = _lift(pair, uv, found, depth_at, size[0], config)
+    if config.refine:
+        stereo = ok & (lifted_by == "stereo")[:, None]
+        points, valid, confidence = refine_hand(pair, points, stereo, uv["left"], depth_at)
+    else:
+        valid = ok.all(axis=1)
+        points[~valid] = np.nan
+        confidence = np.where(valid[:, None], 1.0, 0.0) * np.ones((1, NUM_LANDMARKS))
+    lifted_by[~valid & (lifted_by != "rejected")] = "none"
     if not valid.any():
         raise HandTrackingError(
             f"the hand was found in {int((found['left'] | found['right']).sum())} of {count} "
@@ -189,4 +198,4 @@ def track_hands(
             f"{config.max_epipolar_px} px"
             + ("" if depth_at else ", and no depth_at was given for the one-view fallback")
         )
-    return HandTracks(points, valid, uv, found, lifted_by)
+    return HandTracks(points, valid, uv, found, lifted_by, confidence)

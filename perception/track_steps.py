@@ -1,0 +1,202 @@
+"""The steps of object tracking (``perception.tracking``): which depth points may belong to
+the object, one frame's ICP from a predicted pose and its gate, and the re-detection of a
+lost object from yaw hypotheses."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial import cKDTree
+from scipy.spatial.transform import Rotation
+
+from perception.config import TrackingConfig
+from perception.geometry.fit import resting_pose
+from perception.geometry.icp import Dofs, IcpResult, ObjectModel, icp, score, truncated_cost
+
+MAX_POINTS = 1500
+_REDETECT_YAWS = 12
+AMBIGUITY_MARGIN = 0.15
+DISTINCT_M = 0.01
+STILL_M = 0.002  # a standing fit this close to where it stood ...
+STILL_DEG = 1.5  # ... and turned less than this has not moved
+LIFT_MARGIN = 0.7  # a touched object's free fit wins only at this share of the standing cost
+
+
+Others = Callable[[int], Sequence[tuple[ObjectModel, NDArray[np.float64]]]]
+
+
+def select_points(
+    points_world: NDArray[np.float64],
+    centre: NDArray[np.float64],
+    radius_m: float,
+    hand_world: NDArray[np.float64] | None,
+    config: TrackingConfig,
+    table_inlier_m: float,
+    rng: np.random.Generator,
+    others: Sequence[tuple[ObjectModel, NDArray[np.float64]]] = (),
+) -> NDArray[np.float64]:
+    """The depth points that may belong to the object near ``centre``."""
+    near = np.linalg.norm(points_world - centre, axis=1) < radius_m
+    pts = points_world[near & (points_world[:, 2] > table_inlier_m)]
+    if hand_world is not None and len(pts):
+        hand = hand_world[np.isfinite(hand_world).all(axis=1)]
+        if len(hand):
+            d, _ = cKDTree(hand).query(pts)
+            pts = pts[d > config.hand_clearance_m]
+    for model, T in others:  # drop the points on the other objects
+        if len(pts):
+            d, _ = model.tree.query((pts - T[:3, 3]) @ T[:3, :3], distance_upper_bound=0.01)
+            pts = pts[~np.isfinite(d)]
+    if len(pts) > MAX_POINTS:
+        pts = pts[rng.choice(len(pts), MAX_POINTS, replace=False)]
+    return pts
+
+
+def rotation_prior(config: TrackingConfig) -> float:
+    return float((config.point_sigma_m / np.radians(config.rotation_sigma_deg)) ** 2)
+
+
+def refine(
+    model: ObjectModel, pts: NDArray, T0: NDArray, config: TrackingConfig, prior: bool = True
+) -> IcpResult:
+    lam = rotation_prior(config) if prior else 0.0
+    wide = icp(model, pts, T0, 5, 3.0 * config.max_correspondence_m, rotation_prior_m2=lam)
+    return icp(
+        model,
+        pts,
+        wide.T_world_object,
+        config.icp_iterations,
+        config.max_correspondence_m,
+        rotation_prior_m2=lam,
+    )
+
+
+def turn_deg(T_a: NDArray, T_b: NDArray) -> float:
+    cos = (np.trace(T_a[:3, :3].T @ T_b[:3, :3]) - 1.0) / 2.0
+    return float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))))
+
+
+def passes(result: IcpResult, n_points: int, config: TrackingConfig) -> bool:
+    return (
+        n_points >= config.min_points
+        and result.fitness >= config.min_fitness
+        and result.residual_m <= config.max_residual_m
+    )
+
+
+def shape_moved_m(model: ObjectModel, T_a: NDArray, T_b: NDArray) -> float:
+    """How far the shape moves between two poses: the 95th percentile distance of the model's
+    points at ``T_b`` to its surface at ``T_a`` (about 0 for a symmetry; a handle's
+    displacement for a mug turned about its axis, which a mean would dilute)."""
+    pts = model.points @ (T_a[:3, :3].T @ T_b[:3, :3]).T + T_a[:3, :3].T @ (T_b[:3, 3] - T_a[:3, 3])
+    d, _ = model.tree.query(pts)
+    return float(np.percentile(d, 95))
+
+
+def redetect(
+    model: ObjectModel,
+    pts: NDArray,
+    last: NDArray,
+    config: TrackingConfig,
+    seeds: Sequence[NDArray] = (),
+    penalty: Callable[[NDArray], float] | None = None,
+) -> IcpResult | None:
+    """The best of the ``seeds`` (refined with the rotation prior; the pose the hand's motion
+    predicts, say) and yaw hypotheses about ``last``, or None when two hypotheses that pass
+    the gate explain the points about as well (within ``AMBIGUITY_MARGIN`` of the cost) but
+    put the object's shape in different places (``shape_moved_m`` over ``DISTINCT_M``): the
+    yaw of a round body whose handle is hidden, say. A true symmetry (the shape does not move)
+    is not ambiguous: its hypotheses are the same shape. ``penalty(T)`` is added to a
+    hypothesis's cost (``inf`` rejects it): the free-space violation, say."""
+    centre = np.median(pts, axis=0) - last[:3, :3] @ model.points.mean(axis=0)
+    hypotheses = [refine(model, pts, seed, config) for seed in seeds]
+    hypotheses.append(refine(model, pts, last, config, prior=False))
+    for yaw in np.linspace(0.0, 2 * np.pi, _REDETECT_YAWS, endpoint=False):
+        T0 = last.copy()
+        T0[:3, :3] = Rotation.from_euler("z", yaw).as_matrix() @ last[:3, :3]
+        T0[:3, 3] = centre
+        hypotheses.append(refine(model, pts, T0, config, prior=False))
+    c = config.max_correspondence_m
+    scored = []
+    for h in hypotheses:
+        if not passes(h, len(pts), config):
+            continue
+        cost = truncated_cost(model, pts, h.T_world_object, c)
+        cost += penalty(h.T_world_object) if penalty is not None else 0.0
+        if np.isfinite(cost):
+            scored.append((cost, h))
+    if not scored:
+        return None
+    best_cost, best = min(scored, key=lambda x: x[0])
+    for cost, h in scored:
+        close = cost <= best_cost * (1.0 + AMBIGUITY_MARGIN) + 1e-9
+        if close and shape_moved_m(model, best.T_world_object, h.T_world_object) > DISTINCT_M:
+            return None
+    return best
+
+
+def touched(model: ObjectModel, T: NDArray, hand_world: NDArray | None, touch_m: float) -> bool:
+    if hand_world is None:
+        return False
+    hand = hand_world[np.isfinite(hand_world).all(axis=1)]
+    if not len(hand):
+        return False
+    d, _ = model.tree.query((hand - T[:3, 3]) @ T[:3, :3])
+    return bool(d.min() < touch_m)
+
+
+def _moved_m(T_a: NDArray, T_b: NDArray) -> float:
+    return float(np.linalg.norm(T_a[:3, 3] - T_b[:3, 3]))
+
+
+def step(
+    model: ObjectModel,
+    pts: NDArray,
+    pred: NDArray,
+    hand_world: NDArray | None,
+    config: TrackingConfig,
+) -> list[tuple[IcpResult, float]]:
+    """The fits of one prediction that pass the gate (fitness, residual, point count, and a
+    turn of at most ``max_rotation_step_deg``), each with the weight its cost is taken at.
+
+    An object standing within ``rest_tolerance_m`` of the table is refined standing on it,
+    touched or not: a hand resting on a mug does not lift it. Untouched, its yaw and
+    horizontal position are refined; touched, only its position (a yaw the points hardly
+    observe under the hand would wander; the hand's own motion is a second prediction, so a
+    hand that turns the object turns it). When that moves it less than ``STILL_M`` and ``STILL_DEG``, it did not move (an object
+    at rest stays at rest without evidence, so noise does not random-walk a yaw the points
+    hardly observe). An untouched object that still stands is done; otherwise it is also
+    refined freely, and the standing fit's cost is weighed at ``LIFT_MARGIN``: the free fit
+    wins only when it explains the points clearly better (the object is being lifted). A free
+    fit of an untouched object that ends near the table is refined standing again."""
+    lam = rotation_prior(config)
+    c, iterations = config.max_correspondence_m, config.icp_iterations
+    is_touched = touched(model, pred, hand_world, config.touch_m)
+    out: list[tuple[IcpResult, float]] = []
+    rest = resting_pose(model, pred, config.rest_tolerance_m)
+    if rest is not None:
+        dofs: Dofs = "sliding" if is_touched else "resting"
+        fit = icp(model, pts, rest, iterations, c, dofs=dofs, rotation_prior_m2=lam)
+        if passes(fit, len(pts), config):
+            still = _moved_m(rest, fit.T_world_object) < STILL_M
+            if still and turn_deg(rest, fit.T_world_object) < STILL_DEG:
+                fit = score(model, pts, rest, c)
+            if not is_touched and turn_deg(pred, fit.T_world_object) < 1:
+                return [(fit, 1.0)]  # still standing where it stood: the cheap path
+            out.append((fit, LIFT_MARGIN))
+    result = refine(model, pts, pred, config)
+    if not passes(result, len(pts), config):
+        return out
+    if turn_deg(pred, result.T_world_object) > config.max_rotation_step_deg:
+        return out
+    out.append((result, 1.0))
+    if is_touched or touched(model, result.T_world_object, hand_world, config.touch_m):
+        return out
+    rest = resting_pose(model, result.T_world_object, config.rest_tolerance_m)
+    if rest is not None:
+        fit = icp(model, pts, rest, iterations, c, dofs="resting", rotation_prior_m2=lam)
+        if passes(fit, len(pts), config):
+            out.append((fit, LIFT_MARGIN))
+    return out
