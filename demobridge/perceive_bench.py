@@ -36,11 +36,32 @@ from demobridge_env.pose import Pose
 from demobridge_env.scene.meshes import load_mesh
 
 
-def _perceive(rec: Path, perc: Path, truth: Any, hands: str, extra: list[str]) -> tuple[dict, float]:
-    cmd = [sys.executable, "-m", "demobridge", "perceive", "--left", str(rec / "left"),
-           "--right", str(rec / "right"), "--calib", str(rec / "calib.yaml"),
-           "--prompts", str(rec / "prompts.json"), "--hands-backend", hands,
-           "--out", str(perc), "--json", "--no-cache", "--fps", str(truth.fps), *extra]  # fmt: skip
+def _perceive(
+    rec: Path, perc: Path, truth: Any, hands: str, extra: list[str]
+) -> tuple[dict, float]:
+    cmd = [
+        sys.executable,
+        "-m",
+        "demobridge",
+        "perceive",
+        "--left",
+        str(rec / "left"),
+        "--right",
+        str(rec / "right"),
+        "--calib",
+        str(rec / "calib.yaml"),
+        "--prompts",
+        str(rec / "prompts.json"),
+        "--hands-backend",
+        hands,
+        "--out",
+        str(perc),
+        "--json",
+        "--no-cache",
+        "--fps",
+        str(truth.fps),
+        *extra,
+    ]
     if hands == "synthetic":
         cmd += ["--hands-option", f"landmarks_file={rec / 'hand_landmarks_2d.npz'}"]
     for name, (visual, collision) in truth.meshes.items():
@@ -53,9 +74,22 @@ def _perceive(rec: Path, perc: Path, truth: Any, hands: str, extra: list[str]) -
 
 
 def _retarget(perc: Path, run_dir: Path) -> dict[str, Any]:
-    cmd = [sys.executable, "-m", "demobridge", "retarget", "--scene", str(perc / "scene.yaml"),
-           "--demo", str(perc / "demo.npz"), "--out", str(run_dir), "--json", "--no-video",
-           "--place-robot", "auto"]  # fmt: skip
+    cmd = [
+        sys.executable,
+        "-m",
+        "demobridge",
+        "retarget",
+        "--scene",
+        str(perc / "scene.yaml"),
+        "--demo",
+        str(perc / "demo.npz"),
+        "--out",
+        str(run_dir),
+        "--json",
+        "--no-video",
+        "--place-robot",
+        "auto",
+    ]
     rt = subprocess.run(cmd, capture_output=True, text=True, check=False)
     summary = json.loads(rt.stdout) if rt.stdout.strip().startswith("{") else {}
     if not summary:
@@ -73,10 +107,16 @@ def load_truth(rec: Path, data: Path, motion: str, seed: int, cup_mesh: str, han
 
 
 def run_motion(
-    data: Path, work: Path, motion: str, seed: int = 0, cup_mesh: str = "blue_cup",
-    hands: str = "synthetic", hand: bool = True, retarget: bool = True,
+    data: Path,
+    work: Path,
+    motion: str,
+    seed: int = 0,
+    cup_mesh: str = "blue_cup",
+    hands: str = "synthetic",
+    hand: bool = True,
+    retarget: bool = True,
     extra: list[str] | None = None,
-) -> dict[str, Any]:  # fmt: skip
+) -> dict[str, Any]:
     """Render (or re-use), perceive, score and retarget one motion."""
     base = work / f"{motion}-s{seed}-{cup_mesh}{'' if hand else '-nohand'}"
     rec, perc = base / "recording", base / f"perceived-{hands}"
@@ -98,8 +138,12 @@ def run_motion(
         objects[name]["lost_spans"] = qa["objects"][name]["lost_spans"]
     kp_est = np.einsum("ij,tkj->tki", T_cw_est[:3, :3], demo.hand_keypoints) + T_cw_est[:3, 3]
     result: dict[str, Any] = {
-        "motion": motion, "seed": seed, "cup_mesh": cup_mesh, "hands_backend": hands,
-        "frames": qa["frames"], "duration_s": round(qa["frames"] / truth.fps, 2),
+        "motion": motion,
+        "seed": seed,
+        "cup_mesh": cup_mesh,
+        "hands_backend": hands,
+        "frames": qa["frames"],
+        "duration_s": round(qa["frames"] / truth.fps, 2),
         "perceive_wall_s": round(perceive_s, 1),
         "perceive_per_duration": round(perceive_s * truth.fps / qa["frames"], 2),
         "perceive_times_s": qa["times_s"],
@@ -108,9 +152,9 @@ def run_motion(
         ),
         "depth_density": round(qa["depth_density"], 3),
         "objects": objects,
-        "hand": hand_scores(kp_est, demo.hand_valid, kp_true, truth.hand_visible),
+        "hand": hand_scores(kp_est, demo.hand_valid, kp_true, _in_view(rec)),
         "notes": qa.get("notes", []),
-    }  # fmt: skip
+    }
     if retarget:
         summary = _retarget(perc, base / f"run-{hands}")
         result["events"] = _events(truth.holds, summary.get("holds", []))
@@ -120,18 +164,32 @@ def run_motion(
     return result
 
 
+def _in_view(rec: Path) -> np.ndarray:
+    """Frames where a detector could report the hand: the true landmarks are in one view."""
+    with np.load(rec / "hand_landmarks_2d.npz") as f:
+        return np.asarray(f["left_valid"] | f["right_valid"])
+
+
 def _events(truth: list[tuple[str, int, int]], found: list[dict[str, Any]]) -> list[dict]:
     events, used = [], set()
     for obj, grasp, release in truth:
-        cands = [(abs(h["grasp_frame"] - grasp), k) for k, h in enumerate(found)
-                 if h["object"] == obj and k not in used]  # fmt: skip
+        cands = [
+            (abs(h["grasp_frame"] - grasp), k)
+            for k, h in enumerate(found)
+            if h["object"] == obj and k not in used
+        ]
         if not cands:
             events.append({"object": obj, "detected": False})
             continue
         k = min(cands)[1]
         used.add(k)
-        events.append({"object": obj, "grasp_error_frames": found[k]["grasp_frame"] - grasp,
-                       "release_error_frames": found[k]["release_frame"] - release})  # fmt: skip
+        events.append(
+            {
+                "object": obj,
+                "grasp_error_frames": found[k]["grasp_frame"] - grasp,
+                "release_error_frames": found[k]["release_frame"] - release,
+            }
+        )
     return events
 
 
@@ -148,11 +206,21 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--no-hand", action="store_true", help="render without the hand")
     parser.add_argument("--no-retarget", action="store_true")
     args = parser.parse_args(argv)
-    results = [
-        run_motion(Path(args.data), Path(args.work), m, args.seed, args.cup_mesh, args.hands,
-                   not args.no_hand, not args.no_retarget)  # fmt: skip
-        for m in args.motions
-    ]
+    results = []
+    for motion in args.motions:
+        hand, retarget = not args.no_hand, not args.no_retarget
+        results.append(
+            run_motion(
+                Path(args.data),
+                Path(args.work),
+                motion,
+                args.seed,
+                args.cup_mesh,
+                args.hands,
+                hand,
+                retarget,
+            )
+        )
     print(json.dumps(results, indent=2, default=str))
     return 0
 

@@ -16,9 +16,25 @@ import numpy as np
 from numpy.typing import NDArray
 
 BONES = (
-    (0, 1), (1, 2), (2, 3), (3, 4), (0, 5), (5, 6), (6, 7), (7, 8), (9, 10), (10, 11),
-    (11, 12), (13, 14), (14, 15), (15, 16), (0, 17), (17, 18), (18, 19), (19, 20),
-)  # fmt: skip
+    (0, 1),
+    (1, 2),
+    (2, 3),
+    (3, 4),
+    (0, 5),
+    (5, 6),
+    (6, 7),
+    (7, 8),
+    (9, 10),
+    (10, 11),
+    (11, 12),
+    (13, 14),
+    (14, 15),
+    (15, 16),
+    (0, 17),
+    (17, 18),
+    (18, 19),
+    (19, 20),
+)
 PALM = (0, 1, 2, 5, 9, 13, 17)
 KNUCKLE_SPAN_M = 0.07
 FINGER_RADIUS_M = 0.0115  # a finger's half width, with the silhouette's blur and a margin
@@ -32,13 +48,13 @@ def hand_silhouette(
 ) -> NDArray[np.bool_]:
     """Pixels ``(H, W)`` the hand (and its forearm) covers, from landmarks ``(21, 2)`` px;
     all False when the landmarks are missing."""
-    mask = np.zeros(shape, np.uint8)
+    mask: NDArray[np.uint8] = np.zeros(shape, np.uint8)
     if not np.isfinite(uv).all():
         return mask.astype(bool)
     span_px = float(np.linalg.norm(uv[5] - uv[17]))
     palm_len_px = float(np.linalg.norm(uv[9] - uv[0]))
     px_per_m = max(span_px / KNUCKLE_SPAN_M, palm_len_px / 0.09, 1.0)
-    finger = max(int(round(2 * FINGER_RADIUS_M * px_per_m)), 2)
+    finger = max(round(2 * FINGER_RADIUS_M * px_per_m), 2)
     pts = np.round(uv).astype(np.int32)
     for a, b in BONES:
         cv2.line(mask, tuple(pts[a]), tuple(pts[b]), 1, finger, cv2.LINE_8)
@@ -50,9 +66,9 @@ def hand_silhouette(
         norm = float(np.linalg.norm(back))
         if norm > 1.0:
             end = uv[0] + FOREARM_LENGTH * back
-            width = max(int(round(2 * FOREARM_RADIUS_M * px_per_m)), 2)
+            width = max(round(2 * FOREARM_RADIUS_M * px_per_m), 2)
             cv2.line(mask, tuple(pts[0]), tuple(np.round(end).astype(np.int32)), 1, width)
     if DILATE_PX:
         kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * DILATE_PX + 1,) * 2)
-        mask = cv2.dilate(mask, kernel)
+        mask = np.asarray(cv2.dilate(mask, kernel), np.uint8)
     return mask.astype(bool)

@@ -25,7 +25,7 @@ def smooth_palm(
 ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
     """Palm-smoothed keypoints ``(T, 21, 3)`` and which frames have them ``(T,)``."""
     n = len(keypoints)
-    ok = np.isfinite(keypoints[:, list(PALM)]).all(axis=(1, 2))
+    ok = np.asarray(np.isfinite(keypoints[:, list(PALM)]).all(axis=(1, 2)))
     out = np.full_like(keypoints, np.nan)
     half = int(np.ceil(2 * sigma))
     for i in np.flatnonzero(ok):

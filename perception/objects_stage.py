@@ -26,12 +26,17 @@ class FrameSource:
     """Per frame: the hand's silhouette, the depth points outside it, and the camera's view."""
 
     def __init__(
-        self, depth: NDArray[np.float16], K: NDArray[np.float64], T_world_cam: Pose,
-        hands: Mapping[str, Any], use_silhouette: bool, stride: int = 2,
-    ) -> None:  # fmt: skip
+        self,
+        depth: NDArray[np.float16],
+        K: NDArray[np.float64],
+        T_world_cam: Pose,
+        hands: Mapping[str, Any],
+        use_silhouette: bool,
+        stride: int = 2,
+    ) -> None:
         self.depth, self.K, self.stride = depth, K, stride
         self.T = T_world_cam.as_matrix()
-        self.T_cam_world = np.linalg.inv(self.T)
+        self.T_cam_world = np.asarray(np.linalg.inv(self.T), np.float64)
         self.hands, self.use_silhouette = hands, use_silhouette
         self.hidden = lru_cache(maxsize=4)(self._hidden)
         self.view = lru_cache(maxsize=4)(self._view)
@@ -47,11 +52,13 @@ class FrameSource:
 
     def _hidden(self, i: int) -> NDArray[np.bool_] | None:
         uv = self._landmarks(i) if self.use_silhouette else None
-        return hand_silhouette(uv, self.depth.shape[1:]) if uv is not None else None
+        h, w = self.depth.shape[1:]
+        return hand_silhouette(uv, (h, w)) if uv is not None else None
 
     def _view(self, i: int) -> FrameView:
-        return FrameView(np.asarray(self.depth[i], np.float32), self.K, self.T_cam_world,
-                         self.hidden(i))  # fmt: skip
+        return FrameView(
+            np.asarray(self.depth[i], np.float32), self.K, self.T_cam_world, self.hidden(i)
+        )
 
     def points(self, i: int) -> NDArray[np.float64]:
         """Frame ``i``'s depth points (world frame, every ``stride``-th pixel) outside the
@@ -84,15 +91,28 @@ def track_all(
 
     def others_of(name: str) -> Callable[[int], list[tuple[ObjectModel, NDArray[np.float64]]]]:
         def at(i: int) -> list[tuple[ObjectModel, NDArray[np.float64]]]:
-            return [(m, tracks[k].T_world_object[i] if k in tracks else first[k])
-                    for k, m in models.items() if k != name]  # fmt: skip
+            return [
+                (m, tracks[k].T_world_object[i] if k in tracks else first[k])
+                for k, m in models.items()
+                if k != name
+            ]
 
         return at
 
     for name, model in models.items():
         tracks[name] = track_object(
-            model, first[name], reference_frame, n, source.points, lambda i: hand_world[i],
-            config, table_inlier_m, progress(f"track {name}", n), others_of(name),
-            view_at=source.view, hand_frames=frames, fps=fps,
-        )  # fmt: skip
+            model,
+            first[name],
+            reference_frame,
+            n,
+            source.points,
+            lambda i: hand_world[i],
+            config,
+            table_inlier_m,
+            progress(f"track {name}", n),
+            others_of(name),
+            view_at=source.view,
+            hand_frames=frames,
+            fps=fps,
+        )
     return tracks

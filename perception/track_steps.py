@@ -165,9 +165,9 @@ def step(
     touched or not: a hand resting on a mug does not lift it. Untouched, its yaw and
     horizontal position are refined; touched, only its position (a yaw the points hardly
     observe under the hand would wander; the hand's own motion is a second prediction, so a
-    hand that turns the object turns it). When that moves it less than ``STILL_M`` and ``STILL_DEG``, it did not move (an object
-    at rest stays at rest without evidence, so noise does not random-walk a yaw the points
-    hardly observe). An untouched object that still stands is done; otherwise it is also
+    hand that turns the object turns it). When that moves it less than ``STILL_M`` and
+    ``STILL_DEG``, it did not move (an object at rest stays at rest without evidence, so noise
+    does not random-walk a yaw the points hardly observe). An untouched object that still stands is done; otherwise it is also
     refined freely, and the standing fit's cost is weighed at ``LIFT_MARGIN``: the free fit
     wins only when it explains the points clearly better (the object is being lifted). A free
     fit of an untouched object that ends near the table is refined standing again."""

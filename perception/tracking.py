@@ -24,8 +24,6 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-import os, sys
-_DEBUG = bool(os.environ.get('TRACK_DEBUG'))
 
 import numpy as np
 from numpy.typing import NDArray
@@ -88,9 +86,13 @@ class _Frame:
     """One frame's inputs to the tracker."""
 
     def __init__(
-        self, model: ObjectModel, config: TrackingConfig, hand: NDArray | None,
-        hand_T: NDArray | None, view: FrameView | None,
-    ) -> None:  # fmt: skip
+        self,
+        model: ObjectModel,
+        config: TrackingConfig,
+        hand: NDArray | None,
+        hand_T: NDArray | None,
+        view: FrameView | None,
+    ) -> None:
         self.model, self.config, self.hand, self.view = model, config, hand, view
         self.hand_T = hand_T if hand_T is not None and np.isfinite(hand_T).all() else None
 
@@ -113,9 +115,7 @@ class _Frame:
         return np.asarray(self.hand_T @ state.T_hand_object)
 
 
-def _bridge(
-    frame: _Frame, state: _State, by_hand: NDArray | None, held: bool
-) -> NDArray | None:
+def _bridge(frame: _Frame, state: _State, by_hand: NDArray | None, held: bool) -> NDArray | None:
     """The pose of a frame no fit explains: where the hand carries it, or (standing on the
     table) where it stood, whichever the camera's view contradicts less; None when the view
     rules both out, or when nothing suggests either."""
@@ -132,14 +132,10 @@ def _best(frame: _Frame, pts: NDArray, predictions: list[NDArray]) -> IcpResult 
     """The passing fit with the lowest weighted truncated cost plus free-space penalty."""
     c = frame.config.max_correspondence_m
     best: tuple[float, IcpResult] | None = None
-    for k, pred in enumerate(predictions):
+    for pred in predictions:
         for result, weight in step(frame.model, pts, pred, frame.hand, frame.config):
             cost = weight * truncated_cost(frame.model, pts, result.T_world_object, c)
-            pen = frame.penalty(result.T_world_object)
-            if _DEBUG:
-                print("   cand", k, weight, round(cost, 4), round(pen, 4),
-                      np.round(result.T_world_object[:3, 3] * 1000), file=sys.stderr)
-            cost += pen
+            cost += frame.penalty(result.T_world_object)
             if np.isfinite(cost) and (best is None or cost < best[0]):
                 best = (cost, result)
     return best[1] if best is not None else None
@@ -174,15 +170,18 @@ def track_object(
     fitness, residual = np.zeros(num_frames), np.full(num_frames, np.inf)
     reach = float(np.max(np.linalg.norm(model.points - model.points.mean(axis=0), axis=1)))
     rng = np.random.default_rng(0)
-    max_bridge = int(round(config.bridge_s * fps))
+    max_bridge = round(config.bridge_s * fps)
     for order in (range(reference_frame, num_frames), range(reference_frame - 1, -1, -1)):
         state = _State(T_world_object0.copy(), np.zeros(3))
         for i in order:
             hand = hand_at(i)
             frame = _Frame(
-                model, config, hand, hand_frames[i] if hand_frames is not None else None,
+                model,
+                config,
+                hand,
+                hand_frames[i] if hand_frames is not None else None,
                 view_at(i) if view_at is not None else None,
-            )  # fmt: skip
+            )
             pred = state.last.copy()
             pred[:3, 3] += state.velocity
             held = touched(model, pred, hand, config.touch_m)
@@ -200,9 +199,15 @@ def track_object(
             radius = reach + spread + (config.search_radius_m if redetecting else 0.02)
             near = others(i) if others is not None else ()
             pts = select_points(
-                points_at(i), (centres[0] + centres[-1]) / 2, radius, hand, config,
-                table_inlier_m, rng, near,
-            )  # fmt: skip
+                points_at(i),
+                (centres[0] + centres[-1]) / 2,
+                radius,
+                hand,
+                config,
+                table_inlier_m,
+                rng,
+                near,
+            )
             result: IcpResult | None = None
             if len(pts) >= config.min_points:
                 result = _best(frame, pts, predictions)
@@ -215,9 +220,11 @@ def track_object(
                 state.last, state.misses, state.bridged = T, 0, 0
                 valid[i] = True
                 fitness[i], residual[i] = result.fitness, result.residual_m
-            elif state.misses == 0 and state.bridged < max_bridge and (
-                bridge := _bridge(frame, state, by_hand, held)
-            ) is not None:
+            elif (
+                state.misses == 0
+                and state.bridged < max_bridge
+                and (bridge := _bridge(frame, state, by_hand, held)) is not None
+            ):
                 state.velocity = bridge[:3, 3] - state.last[:3, 3]
                 state.last = bridge
                 state.bridged += 1
@@ -225,8 +232,10 @@ def track_object(
             else:
                 state.misses += 1
                 state.velocity = np.zeros(3)
-            if valid[i] and frame.hand_T is not None and touched(
-                model, state.last, hand, config.touch_m
+            if (
+                valid[i]
+                and frame.hand_T is not None
+                and touched(model, state.last, hand, config.touch_m)
             ):
                 seen = np.linalg.inv(frame.hand_T) @ state.last
                 lifted = resting_pose(model, state.last, config.rest_tolerance_m) is None
@@ -236,10 +245,6 @@ def track_object(
                     state.T_hand_object = _blend(state.T_hand_object, seen, HOLD_BLEND)
             elif not held and hand is not None and np.isfinite(hand).all():
                 state.T_hand_object = None  # the hand is seen, away from the object
-            if _DEBUG:
-                print(i, len(pts), len(predictions), "res" if result is not None else "none",
-                      "bridged" if bridged[i] else "", state.misses, held,
-                      frame.hand_T is not None, state.T_hand_object is not None, file=sys.stderr)
             poses[i] = state.last
             if progress is not None:
                 progress()

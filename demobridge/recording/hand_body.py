@@ -29,12 +29,22 @@ from demobridge_env.pose import Pose
 HAND_GROUP = 3
 # The 15 finger bones (parent, child) of the MediaPipe skeleton; the palm covers the rest.
 FINGER_BONES = (
-    (1, 2), (2, 3), (3, 4),
-    (5, 6), (6, 7), (7, 8),
-    (9, 10), (10, 11), (11, 12),
-    (13, 14), (14, 15), (15, 16),
-    (17, 18), (18, 19), (19, 20),
-)  # fmt: skip
+    (1, 2),
+    (2, 3),
+    (3, 4),
+    (5, 6),
+    (6, 7),
+    (7, 8),
+    (9, 10),
+    (10, 11),
+    (11, 12),
+    (13, 14),
+    (14, 15),
+    (15, 16),
+    (17, 18),
+    (18, 19),
+    (19, 20),
+)
 # Radius (m) at each finger bone's base; the tips taper to 85% of it.
 _BASE_RADIUS_M = {1: 0.0125, 5: 0.0100, 9: 0.0102, 13: 0.0096, 17: 0.0086}
 _PALM_KP = (0, 1, 5, 9, 13, 17)
@@ -141,8 +151,10 @@ def skin_texture(path: Path, seed: int, size: int = 256) -> tuple[int, int, int]
     tone = np.array(SKIN_TONES[int(rng.integers(len(SKIN_TONES)))], np.float32)
     fine = cv2.GaussianBlur(rng.standard_normal((size, size)).astype(np.float32), (0, 0), 1.5)
     coarse = cv2.GaussianBlur(rng.standard_normal((size, size)).astype(np.float32), (0, 0), 12)
-    shade = 1.0 + 0.04 * fine / max(float(fine.std()), 1e-6) + 0.05 * coarse / max(
-        float(coarse.std()), 1e-6
+    shade = (
+        1.0
+        + 0.04 * fine / max(float(fine.std()), 1e-6)
+        + 0.05 * coarse / max(float(coarse.std()), 1e-6)
     )
     rgb = np.clip(tone[None, None, :] * shade[..., None], 0, 255).astype(np.uint8)
     cv2.imwrite(str(path), rgb[:, :, ::-1])

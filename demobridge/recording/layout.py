@@ -20,6 +20,7 @@ from demobridge.recording.scene_xml import noise_png
 from demobridge_env.pose import Pose
 
 CAMERA_OFFSET_M = np.array([0.15, -0.50, 0.42])  # from the objects: over the person's side
+FRAME_MARGIN_PX = 50
 CLEARANCE_M = 0.17  # a standing object's centre this far from any moving object's path
 
 
@@ -65,9 +66,26 @@ class ObjectPaths:
         return out
 
     def camera_eye_target(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """The left camera's eye and target: looking at the middle of the tracked objects'
+        paths from ``CAMERA_OFFSET_M``, backed off (up to 1.6 times as far) until every
+        tracked object's centre and top stay ``FRAME_MARGIN_PX`` inside the image."""
+        from demobridge.recording.scene_xml import FOVY_DEG, HEIGHT, WIDTH, look_at_cv
+
         centres = np.vstack([self.poses[n][:, :3, 3] for n in self.tracked])
-        target = np.array([*centres[:, :2].mean(axis=0), 0.10])
-        return target + CAMERA_OFFSET_M, target
+        lo, hi = centres[:, :2].min(axis=0), centres[:, :2].max(axis=0)
+        target = np.array([*(lo + hi) / 2, 0.10])
+        tops = centres + [0.0, 0.0, 0.06]
+        f = (HEIGHT / 2) / np.tan(np.radians(FOVY_DEG / 2))
+        for scale in np.linspace(1.0, 1.6, 13):
+            eye = target + scale * CAMERA_OFFSET_M
+            R = look_at_cv(eye, target)
+            cam = (np.vstack([centres, tops]) - eye) @ R
+            u = f * cam[:, 0] / cam[:, 2] + WIDTH / 2
+            v = f * cam[:, 1] / cam[:, 2] + HEIGHT / 2
+            m = FRAME_MARGIN_PX
+            if (u > m).all() and (u < WIDTH - m).all() and (v > m).all() and (v < HEIGHT - m).all():
+                break
+        return eye, target
 
 
 def _clear_spot(

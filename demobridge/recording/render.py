@@ -24,6 +24,7 @@ import os
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
@@ -38,6 +39,7 @@ from perception.calibration import StereoCalibration, save_calibration
 
 MOTIONS = {"lift_place": "hand_rests", "pour": "tilt130", "regrasp": "regrasp"}
 PIXEL_NOISE_PX = 1.0
+MIN_INSIDE = 11  # keypoints in the image for a detector to report the hand
 SENSOR_NOISE = 2.0  # grey levels, per pixel and channel
 BLUR_OFFSETS = (-0.25, 0.0, 0.25)  # sub-frame render times: half a frame's exposure
 
@@ -118,10 +120,12 @@ def render_recording(
     key_id, fill_id = model.light("key").id, model.light("fill").id
     key0, fill0 = model.light_diffuse[key_id].copy(), model.light_diffuse[fill_id].copy()
     pos0 = model.light_pos[key_id].copy()
-    sub_objects = {s: {k: _interp_poses(v, s) for k, v in paths.poses.items()} for s in BLUR_OFFSETS}
+    sub_objects = {
+        s: {k: _interp_poses(v, s) for k, v in paths.poses.items()} for s in BLUR_OFFSETS
+    }
     sub_hand = {s: _interp_points(hand_kp, s) for s in BLUR_OFFSETS}
     rng = np.random.default_rng((seed, 7))
-    cover = {name: np.zeros(n) for name in paths.tracked}
+    cover: dict[str, NDArray[np.float64]] = {name: np.zeros(n) for name in paths.tracked}
     for d in ("left", "right", "depth"):
         (out / d).mkdir(exist_ok=True)
     shown, hidden = mujoco.MjvOption(), mujoco.MjvOption()
@@ -152,8 +156,8 @@ def render_recording(
                 renderer.update_scene(mdata, camera=view, scene_option=shown)
                 acc[view] += renderer.render()
         for view, img in acc.items():
-            img = img / len(BLUR_OFFSETS) + rng.normal(0.0, SENSOR_NOISE, img.shape)
-            rgb = np.clip(np.round(img), 0, 255).astype(np.uint8)
+            noisy = img / len(BLUR_OFFSETS) + rng.normal(0.0, SENSOR_NOISE, img.shape)
+            rgb = np.clip(np.round(noisy), 0, 255).astype(np.uint8)
             cv2.imwrite(str(out / view / f"{i:04d}.png"), rgb[:, :, ::-1])
         pose_frame(0.0, i)
         renderer.enable_depth_rendering()
@@ -177,15 +181,27 @@ def render_recording(
 
 
 def _write_truth(
-    out: Path, case, paths, eye: NDArray, R_cam: NDArray, hand_kp: NDArray,
-    hand_valid: NDArray, cover: dict[str, NDArray], seed: int,
-) -> Truth:  # fmt: skip
+    out: Path,
+    case,
+    paths,
+    eye: NDArray,
+    R_cam: NDArray,
+    hand_kp: NDArray,
+    hand_valid: NDArray,
+    cover: dict[str, NDArray[np.float64]],
+    seed: int,
+) -> Truth:
     fy = (HEIGHT / 2) / np.tan(np.radians(FOVY_DEG / 2))
     K = np.array([[fy, 0.0, WIDTH / 2], [0.0, fy, HEIGHT / 2], [0.0, 0.0, 1.0]])
     calib = StereoCalibration(
-        K, np.zeros(5), K.copy(), np.zeros(5), np.eye(3), np.array([-BASELINE_M, 0.0, 0.0]),
+        K,
+        np.zeros(5),
+        K.copy(),
+        np.zeros(5),
+        np.eye(3),
+        np.array([-BASELINE_M, 0.0, 0.0]),
         (WIDTH, HEIGHT),
-    )  # fmt: skip
+    )
     save_calibration(calib, out / "calib.yaml")
     (out / "intrinsics.yaml").write_text(
         f"fx: {fy}\nfy: {fy}\ncx: {WIDTH / 2}\ncy: {HEIGHT / 2}\n"
@@ -193,32 +209,42 @@ def _write_truth(
     )
     T_world_cam = Pose.from_matrix(np.block([[R_cam, eye[:, None]], [np.zeros((1, 3)), 1.0]]))
     T_cam_world = T_world_cam.inverse()
+    write_landmarks(out, K, T_cam_world, hand_kp, hand_valid, seed)
+    _write_prompts(out, paths, K, T_cam_world)
+    holds = [(h.object_name, h.grasp_frame, h.release_frame) for h in case.holds]
+    tracked = {k: paths.poses[k] for k in paths.tracked}
+    meshes = {k: (paths.visual[k], paths.collision[k]) for k in paths.tracked}
+    arrays: dict[str, Any] = {
+        **tracked,
+        "T_world_cam": T_world_cam.as_matrix(),
+        "holds": json.dumps(holds),
+        "hand_keypoints": hand_kp,
+        "hand_visible": hand_valid,
+        "fps": case.fps,
+        "meshes": json.dumps({k: [str(a), str(b)] for k, (a, b) in meshes.items()}),
+        **{f"cover_{k}": v for k, v in cover.items()},
+    }
+    np.savez(out / "truth.npz", **arrays)
+    return Truth(tracked, T_world_cam, 0.0, holds, meshes, hand_kp, hand_valid, cover, case.fps)
+
+
+def write_landmarks(
+    out: Path, K: NDArray, T_cam_world: Pose, hand_kp: NDArray, hand_valid: NDArray, seed: int
+) -> None:
+    """``hand_landmarks_2d.npz``: the true keypoints in both views with ``PIXEL_NOISE_PX``
+    noise. A view has the hand, as a detector would report it, when at least ``MIN_INSIDE``
+    of the 21 keypoints are inside the image (MediaPipe places the rest beyond the border);
+    it reports all 21, wherever they fall."""
     kp_cam = T_cam_world.transform_points(hand_kp.reshape(-1, 3)).reshape(hand_kp.shape)
     rng = np.random.default_rng(seed + 1)
     landmarks: dict[str, NDArray] = {}
     for view, shift in (("left", 0.0), ("right", -BASELINE_M)):
         uv = _project(K, shift, kp_cam) + rng.normal(0.0, PIXEL_NOISE_PX, hand_kp.shape[:2] + (2,))
-        inside = ((uv >= 0) & (uv < [WIDTH, HEIGHT])).all(axis=(1, 2))
-        ok = hand_valid & inside
+        inside = ((uv >= 0) & (uv < [WIDTH, HEIGHT])).all(axis=2)
+        ok = hand_valid & (inside.sum(axis=1) >= MIN_INSIDE)
         uv[~ok] = np.nan
         landmarks[view], landmarks[f"{view}_valid"] = uv, ok
     np.savez(out / "hand_landmarks_2d.npz", allow_pickle=False, **landmarks)
-    _write_prompts(out, paths, K, T_cam_world)
-    holds = [(h.object_name, h.grasp_frame, h.release_frame) for h in case.holds]
-    tracked = {k: paths.poses[k] for k in paths.tracked}
-    meshes = {k: (paths.visual[k], paths.collision[k]) for k in paths.tracked}
-    np.savez(
-        out / "truth.npz",
-        **tracked,
-        T_world_cam=T_world_cam.as_matrix(),
-        holds=json.dumps(holds),
-        hand_keypoints=hand_kp,
-        hand_visible=hand_valid,
-        fps=case.fps,
-        meshes=json.dumps({k: [str(a), str(b)] for k, (a, b) in meshes.items()}),
-        **{f"cover_{k}": v for k, v in cover.items()},
-    )
-    return Truth(tracked, T_world_cam, 0.0, holds, meshes, hand_kp, hand_valid, cover, case.fps)
 
 
 def _write_prompts(out: Path, paths, K: NDArray, T_cam_world: Pose) -> None:
@@ -240,7 +266,13 @@ def read_truth(out: Path) -> Truth:
         meshes = {k: (Path(a), Path(b)) for k, (a, b) in json.loads(str(f["meshes"])).items()}
         holds = [tuple(h) for h in json.loads(str(f["holds"]))]
         return Truth(
-            {k: f[k] for k in meshes}, Pose.from_matrix(f["T_world_cam"]), 0.0,
-            holds, meshes, f["hand_keypoints"], f["hand_visible"],
-            {k: f[f"cover_{k}"] for k in meshes}, float(f["fps"]),
-        )  # type: ignore[arg-type]  # fmt: skip
+            {k: f[k] for k in meshes},
+            Pose.from_matrix(f["T_world_cam"]),
+            0.0,
+            holds,
+            meshes,
+            f["hand_keypoints"],
+            f["hand_visible"],
+            {k: f[f"cover_{k}"] for k in meshes},
+            float(f["fps"]),
+        )

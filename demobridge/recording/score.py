@@ -21,9 +21,11 @@ def _moved(vertices: NDArray, T: NDArray) -> NDArray:
 def add_mm(vertices: NDArray, T_est: NDArray, T_true: NDArray) -> NDArray[np.float64]:
     """ADD (mm) per frame: the mean distance of the mesh's vertices between two poses."""
     return np.array(
-        [1e3 * np.linalg.norm(_moved(vertices, a) - _moved(vertices, b), axis=1).mean()
-         for a, b in zip(T_est, T_true, strict=True)]
-    )  # fmt: skip
+        [
+            1e3 * np.linalg.norm(_moved(vertices, a) - _moved(vertices, b), axis=1).mean()
+            for a, b in zip(T_est, T_true, strict=True)
+        ]
+    )
 
 
 def adds_mm(vertices: NDArray, T_est: NDArray, T_true: NDArray) -> NDArray[np.float64]:
@@ -59,14 +61,21 @@ def longest_run(mask: NDArray[np.bool_]) -> int:
 def _stats(values: NDArray) -> dict[str, float | None]:
     if not len(values):
         return {"median": None, "p90": None}
-    return {"median": round(float(np.median(values)), 1),
-            "p90": round(float(np.percentile(values, 90)), 1)}  # fmt: skip
+    return {
+        "median": round(float(np.median(values)), 1),
+        "p90": round(float(np.percentile(values, 90)), 1),
+    }
 
 
 def object_scores(
-    vertices: NDArray, T_est: NDArray, T_true: NDArray, valid: NDArray[np.bool_],
-    hand_true: NDArray, cover: NDArray, fps: float,
-) -> dict[str, Any]:  # fmt: skip
+    vertices: NDArray,
+    T_est: NDArray,
+    T_true: NDArray,
+    valid: NDArray[np.bool_],
+    hand_true: NDArray,
+    cover: NDArray,
+    fps: float,
+) -> dict[str, Any]:
     """ADD and ADD-S over the valid frames, split by whether the hand is within 5 cm, and the
     validity and lost spans over the frames where the object is in the truth."""
     add, adds = add_mm(vertices, T_est, T_true), adds_mm(vertices, T_est, T_true)

@@ -32,10 +32,31 @@ from perception.hands.triangulation import RectifiedPair
 PARENTS = np.array([0, 0, 1, 2, 3, 0, 5, 6, 7, 0, 9, 10, 11, 0, 13, 14, 15, 0, 17, 18, 19])
 # The radius of the finger (or palm) around each joint: the skin is this much nearer.
 JOINT_RADIUS_M = np.array(
-    [0.015, 0.013, 0.011, 0.010, 0.009, 0.011, 0.0095, 0.0085, 0.008, 0.011, 0.0095, 0.0085,
-     0.008, 0.011, 0.009, 0.008, 0.0075, 0.010, 0.0085, 0.0075, 0.007]
-)  # fmt: skip
-FUSE_M = 0.03
+    [
+        0.015,
+        0.013,
+        0.011,
+        0.010,
+        0.009,
+        0.011,
+        0.0095,
+        0.0085,
+        0.008,
+        0.011,
+        0.0095,
+        0.0085,
+        0.008,
+        0.011,
+        0.009,
+        0.008,
+        0.0075,
+        0.010,
+        0.0085,
+        0.0075,
+        0.007,
+    ]
+)
+FUSE_M = 0.05
 SIGMA_FRAMES = 1.5
 MAX_GAP = 5
 BONE_ROUNDS = 6
@@ -134,7 +155,7 @@ def refine_hand(
     and per-landmark confidence ``(T, 21)``."""
     fused, conf = fuse_depth(pair, points, stereo, uv_left, depth_at)
     smoothed, conf = smooth(fused, conf)
-    valid = np.isfinite(smoothed).all(axis=(1, 2))
+    valid = np.asarray(np.isfinite(smoothed).all(axis=(1, 2)))
     if valid.any():
         smoothed = fix_bones(smoothed, bone_lengths(smoothed[valid]), conf)
     smoothed[~valid] = np.nan

@@ -7,7 +7,8 @@ from scipy.spatial.transform import Rotation
 
 from perception.config import TrackingConfig
 from perception.geometry.icp import ObjectModel, icp
-from perception.tracking import _redetect, track_object
+from perception.track_steps import redetect
+from perception.tracking import track_object
 
 VIEW = np.array([0.0, 0.8, -0.6])  # the camera looks along +y and down
 
@@ -63,8 +64,8 @@ def test_redetection_refuses_a_hidden_handle_and_finds_a_visible_one() -> None:
     config = TrackingConfig()
     truth = _pose(0.7, (0.0, 0.3, 0.0))
     last = _pose(0.7 + 2.0, (0.03, 0.28, 0.0))  # a lost track: wrong yaw, offset
-    assert _redetect(model, _seen(mesh, truth, handle=False), last, config) is None
-    found = _redetect(model, _seen(mesh, truth), last, config)
+    assert redetect(model, _seen(mesh, truth, handle=False), last, config) is None
+    found = redetect(model, _seen(mesh, truth), last, config)
     assert found is not None
     assert abs(np.angle(np.exp(1j * (_yaw(found.T_world_object) - 0.7)))) < np.radians(4.0)
 

@@ -35,7 +35,11 @@ def recording(tmp_path):
 
 def _track(P1, P2, options, depth_at=None):
     frames = blank_frames(T)
-    return track_hands(frames, frames, P1, P2, depth_at, backend="synthetic", options=options)
+    # the lift itself, without refine_hand's depth fusion, smoothing and bone fixing
+    raw = LiftConfig(refine=False)
+    return track_hands(
+        frames, frames, P1, P2, depth_at, backend="synthetic", options=options, config=raw
+    )
 
 
 def test_track_hands_triangulates_the_hand_in_the_left_camera(recording):
@@ -156,7 +160,10 @@ def test_a_plugged_in_backend_is_used_and_its_output_checked(recording, monkeypa
 
     monkeypatch.setitem(BACKENDS, "fixed", Fixed)
     frames = blank_frames(T)
-    tracks = track_hands(frames, frames, P1, P2, backend="fixed", options={"shape_ok": True})
+    tracks = track_hands(
+        frames, frames, P1, P2, backend="fixed", options={"shape_ok": True},
+        config=LiftConfig(refine=False),
+    )  # fmt: skip
     np.testing.assert_allclose(tracks.keypoints_cam, points, atol=1e-6)
     with pytest.raises(
         HandTrackingError, match=r"hand backend 'fixed' returned landmarks \(8, 20, 2\)"
