@@ -2,8 +2,10 @@
 
 ``perceive --left L --right R --calib C --prompts P.json [--object NAME=MESH ...] --out DIR``
 turns a stereo recording into ``DIR/scene.yaml``, ``DIR/demo.npz``, ``DIR/perception.json``
-and ``DIR/overlay.mp4`` (``perception.pipeline``). ``calibrate --left GLOB --right GLOB
---board 9x6 --square-mm S --out FILE`` writes a stereo calibration from chessboard pairs.
+and ``DIR/overlay.mp4`` (``perception.pipeline``); ``--rgb COLOUR --depth DEPTH --intrinsics
+I.yaml`` in place of ``--left --right --calib`` reads an RGB-D recording (``perception.rgbd``).
+``calibrate --left GLOB --right GLOB --board 9x6 --square-mm S --out FILE`` writes a stereo
+calibration from chessboard pairs.
 """
 
 from __future__ import annotations
@@ -75,7 +77,9 @@ def _cmd_perceive(args: argparse.Namespace) -> int:
     from perception.config import PerceptionConfig
     from perception.masks import load_prompts, parse_prompt_arg
     from perception.pipeline import PerceiveRequest, perceive
+    from perception.sensors import check_input_sets
 
+    check_input_sets((args.left, args.right, args.calib), (args.rgb, args.depth, args.intrinsics))
     config = PerceptionConfig.load(Path(args.config) if args.config else None)
     if args.geometry:
         config = dataclasses.replace(
@@ -94,7 +98,10 @@ def _cmd_perceive(args: argparse.Namespace) -> int:
     request = PerceiveRequest(
         left=args.left,
         right=args.right,
-        calibration=Path(args.calib),
+        calibration=Path(args.calib) if args.calib else None,
+        rgb=args.rgb,
+        depth=args.depth,
+        intrinsics=Path(args.intrinsics) if args.intrinsics else None,
         prompts=tuple(prompts),
         out=Path(args.out),
         reference_frame=args.reference_frame if args.reference_frame is not None else frame,
@@ -119,10 +126,12 @@ def _cmd_perceive(args: argparse.Namespace) -> int:
             for n, o in report["objects"].items()
         )
         rate = report["hand_detection_rate"]
+        hand = f"{100 * rate['left']:.0f}% / {100 * rate['right']:.0f}% (left/right)"
+        if report.get("sensor") == "rgbd":
+            hand = f"{100 * rate['left']:.0f}% (colour view)"
         print(
-            f"depth density {100 * report['depth_density']:.0f}%, hand detected "
-            f"{100 * rate['left']:.0f}% / {100 * rate['right']:.0f}% (left/right); {objs}; "
-            f"{sum(report['times_s'].values()):.1f} s"
+            f"depth density {100 * report['depth_density']:.0f}%, hand detected {hand}; "
+            f"{objs}; {sum(report['times_s'].values()):.1f} s"
         )
         print(f"wrote {args.out}/scene.yaml, demo.npz, perception.json, overlay.mp4")
     return 0
@@ -149,10 +158,30 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
 
 def register(sub: Any) -> None:
     """Add ``perceive`` and ``calibrate`` to the ``demobridge`` parser."""
-    per = sub.add_parser("perceive", help="a stereo recording to a scene spec and a demo file")
-    per.add_argument("--left", required=True, help="left video, image folder or glob")
-    per.add_argument("--right", required=True, help="right video, image folder or glob")
-    per.add_argument("--calib", type=A.in_file, required=True, help="stereo calibration file")
+    per = sub.add_parser(
+        "perceive",
+        help="a stereo or RGB-D recording to a scene spec and a demo file",
+        description="Give a stereo recording (--left, --right, --calib) or an RGB-D one "
+        "(--rgb, --depth, --intrinsics).",
+    )
+    stereo = per.add_argument_group("stereo input")
+    stereo.add_argument("--left", default=None, help="left video, image folder or glob")
+    stereo.add_argument("--right", default=None, help="right video, image folder or glob")
+    stereo.add_argument("--calib", type=A.in_file, default=None, help="stereo calibration file")
+    rgbd = per.add_argument_group("RGB-D input")
+    rgbd.add_argument("--rgb", default=None, help="colour video, image folder or glob")
+    rgbd.add_argument(
+        "--depth",
+        default=None,
+        help="depth registered to the colour: a folder or glob of 16-bit PNGs (0 = unknown), "
+        "or a video OpenCV reads as 16-bit (FFV1 gray16le)",
+    )
+    rgbd.add_argument(
+        "--intrinsics",
+        type=A.in_file,
+        default=None,
+        help="YAML: fx fy cx cy width height [depth_scale_m (default 0.001)] [D]",
+    )
     per.add_argument("--prompts", type=A.in_file, default=None, help="prompt JSON file")
     per.add_argument(
         "--prompt",

@@ -106,22 +106,8 @@ def load_truth(rec: Path, data: Path, motion: str, seed: int, cup_mesh: str, han
     return render_recording(rec, data, motion, seed, cup_mesh=cup_mesh, hand=hand)
 
 
-def run_motion(
-    data: Path,
-    work: Path,
-    motion: str,
-    seed: int = 0,
-    cup_mesh: str = "blue_cup",
-    hands: str = "synthetic",
-    hand: bool = True,
-    retarget: bool = True,
-    extra: list[str] | None = None,
-) -> dict[str, Any]:
-    """Render (or re-use), perceive, score and retarget one motion."""
-    base = work / f"{motion}-s{seed}-{cup_mesh}{'' if hand else '-nohand'}"
-    rec, perc = base / "recording", base / f"perceived-{hands}"
-    truth = load_truth(rec, data, motion, seed, cup_mesh, hand)
-    qa, perceive_s = _perceive(rec, perc, truth, hands, extra or [])
+def score(rec: Path, perc: Path, truth: Any, qa: dict[str, Any]) -> dict[str, Any]:
+    """The scores of the perceived demo in ``perc`` against the recording ``rec``."""
     demo = load_demo(perc / "demo.npz")
     T_cw_est = demo.T_world_camera.inverse().as_matrix()
     T_cw_true = truth.T_world_cam.inverse().as_matrix()
@@ -138,14 +124,8 @@ def run_motion(
         objects[name]["lost_spans"] = qa["objects"][name]["lost_spans"]
     kp_est = np.einsum("ij,tkj->tki", T_cw_est[:3, :3], demo.hand_keypoints) + T_cw_est[:3, 3]
     result: dict[str, Any] = {
-        "motion": motion,
-        "seed": seed,
-        "cup_mesh": cup_mesh,
-        "hands_backend": hands,
         "frames": qa["frames"],
         "duration_s": round(qa["frames"] / truth.fps, 2),
-        "perceive_wall_s": round(perceive_s, 1),
-        "perceive_per_duration": round(perceive_s * truth.fps / qa["frames"], 2),
         "perceive_times_s": qa["times_s"],
         "table_height_error_mm": round(
             1e3 * abs(qa["camera_height_m"] - float(truth.T_world_cam.position[2])), 1
@@ -155,6 +135,29 @@ def run_motion(
         "hand": hand_scores(kp_est, demo.hand_valid, kp_true, _in_view(rec)),
         "notes": qa.get("notes", []),
     }
+    return result
+
+
+def run_motion(
+    data: Path,
+    work: Path,
+    motion: str,
+    seed: int = 0,
+    cup_mesh: str = "blue_cup",
+    hands: str = "synthetic",
+    hand: bool = True,
+    retarget: bool = True,
+    extra: list[str] | None = None,
+) -> dict[str, Any]:
+    """Render (or re-use), perceive, score and retarget one motion."""
+    base = work / f"{motion}-s{seed}-{cup_mesh}{'' if hand else '-nohand'}"
+    rec, perc = base / "recording", base / f"perceived-{hands}"
+    truth = load_truth(rec, data, motion, seed, cup_mesh, hand)
+    qa, perceive_s = _perceive(rec, perc, truth, hands, extra or [])
+    result = score(rec, perc, truth, qa)
+    result.update(motion=motion, seed=seed, cup_mesh=cup_mesh, hands_backend=hands)
+    result["perceive_wall_s"] = round(perceive_s, 1)
+    result["perceive_per_duration"] = round(perceive_s * truth.fps / qa["frames"], 2)
     if retarget:
         summary = _retarget(perc, base / f"run-{hands}")
         result["events"] = _events(truth.holds, summary.get("holds", []))

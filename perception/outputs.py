@@ -6,6 +6,8 @@ the frame the hand and object tracks were measured in. The scene's stereo camera
 MuJoCo's convention (looking along -z, +y up) and is placed at the pair's centre, half a
 baseline to the right of the left camera; its vertical field of view comes from the
 rectified focal length, so a rendered view matches the real one up to the principal point.
+An RGB-D recording's camera is its colour camera: the demo's ``camera_pose``, and a ``mono``
+scene camera there (``mono_camera``).
 """
 
 from __future__ import annotations
@@ -50,6 +52,17 @@ def stereo_camera(T_world_cam: Pose, geometry: RectifiedGeometry) -> CameraSpec:
         height=h,
         kind="stereo",
         baseline_m=geometry.baseline_m,
+    )
+
+
+def mono_camera(
+    T_world_cam: Pose, K: NDArray[np.float64], size: tuple[int, int], name: str = "rgbd"
+) -> CameraSpec:
+    """The RGB-D camera (its colour view) as a scene camera: MuJoCo axes, fovy from fy."""
+    w, h = size
+    fovy = math.degrees(2.0 * math.atan(h / (2.0 * float(K[1, 1]))))
+    return CameraSpec(
+        name=name, T_world_camera=T_world_cam @ _CV_TO_MUJOCO, fovy_deg=fovy, width=w, height=h
     )
 
 

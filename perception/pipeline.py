@@ -1,11 +1,13 @@
-"""``perceive``: a stereo recording to ``scene.yaml``, ``demo.npz``, ``perception.json`` and
-``overlay.mp4`` in one folder, stage by stage, each stage cached in ``DIR/cache``.
+"""``perceive``: a stereo or RGB-D recording to ``scene.yaml``, ``demo.npz``,
+``perception.json`` and ``overlay.mp4`` in one folder, stage by stage, each stage cached in
+``DIR/cache``.
 
-Stages: rectify → depth (every frame) → table (reference frame) → masks (reference frame) →
-hands (every frame) → geometry (a model and first pose per object) → objects (tracking) →
-outputs. Every input is checked before the first stage runs; outputs are written to
-temporary files and renamed, so a failed run leaves no half-written result. The rectified
-frames are held in memory (about 1.8 MB per 640x480 stereo pair).
+Stages: rectify (stereo) or read (RGB-D colour, undistorted) → depth (every frame: SGBM, or
+the depth stream in metres) → table (reference frame) → masks (reference frame) → hands
+(every frame) → geometry (a model and first pose per object) → objects (tracking) → outputs.
+The sensing backends are ``perception.sensors``. Every input is checked before the first
+stage runs; outputs are written to temporary files and renamed, so a failed run leaves no
+half-written result. The frames are held in memory (about 1.8 MB per 640x480 stereo pair).
 """
 
 from __future__ import annotations
@@ -24,29 +26,34 @@ from demobridge_env.demo_io import save_demo
 from demobridge_env.pose import Pose
 from demobridge_env.scene.spec import ObjectSpec, PartSpec
 from perception import stages
-from perception.cache import StageCache, file_identity, make_key
-from perception.calibration import Rectifier, load_calibration
+from perception.cache import StageCache, make_key
 from perception.config import PerceptionConfig
-from perception.errors import CalibrationError, PromptError
+from perception.errors import PromptError
 from perception.geometry.library import load_library_mesh, mass_from_volume
 from perception.masks import Prompt, check_prompts
-from perception.outputs import SceneParts, build_demo, stereo_camera, write_scene
-from perception.overlay import draw_frame, write_video
-from perception.recording import open_recording
 from perception.objects_stage import FrameSource, track_all
+from perception.outputs import SceneParts, build_demo, write_scene
+from perception.overlay import draw_frame, write_video
+from perception.sensors import open_sensor, source_name
 from perception.tracking import ObjectTrack
 
 Progress = Callable[[str, int], Callable[[], None]]  # (stage, total) -> tick
 QA_FORMAT_VERSION = 1
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class PerceiveRequest:
-    left: str
-    right: str
-    calibration: Path
+    """One recording, either stereo (``left``, ``right``, ``calibration``) or RGB-D (``rgb``,
+    ``depth``, ``intrinsics``: ``perception.rgbd``)."""
+
     prompts: tuple[Prompt, ...]
     out: Path
+    left: str | None = None
+    right: str | None = None
+    calibration: Path | None = None
+    rgb: str | None = None
+    depth: str | None = None
+    intrinsics: Path | None = None
     reference_frame: int = 0
     meshes: Mapping[str, tuple[Path, Path | None]] = field(default_factory=dict)  # visual, coll.
     robot_base: Pose | None = None
@@ -96,37 +103,22 @@ def _check(request: PerceiveRequest, size: tuple[int, int], num_frames: int) -> 
 def perceive(request: PerceiveRequest, progress: Progress = _no_progress) -> dict[str, Any]:
     """Run every stage; returns the QA report (also written as ``perception.json``)."""
     cfg = request.config
-    recording = open_recording(request.left, request.right, request.fps)
-    calib = load_calibration(request.calibration)
-    if recording.size != calib.size:
-        (cw, ch), (w, h) = calib.size, recording.size
-        raise CalibrationError(
-            f"{request.calibration} is for {cw}x{ch} px images, but the recording's frames "
-            f"are {w}x{h} px"
-        )
+    sensor = open_sensor(request)
+    recording = sensor.recording
     _check(request, recording.size, recording.num_frames)
     meshes = {
         name: load_library_mesh(path, name, cfg.geometry.max_mesh_extent_m)
         for name, (path, _) in request.meshes.items()
     }
     run = _Run(request, StageCache(request.out / "cache", request.use_cache), progress)
-    rectifier = Rectifier(calib)
-    geo, K, ref = rectifier.geometry, rectifier.geometry.K, request.reference_frame
-    inputs = [Path(p) for p in (*recording.left.images, *recording.right.images)]
-    inputs += [p for p in (recording.left.video, recording.right.video) if p is not None]
-    base_key = make_key(file_identity([*inputs, request.calibration]), request.fps)
+    K, ref = sensor.K, request.reference_frame
+    base_key = sensor.base_key(request.fps)
 
-    with run.stage("rectify"):
-        tick = progress("rectify", recording.num_frames)
-        left, right = [], []
-        for a, b in recording.pairs():
-            ra, rb = rectifier.rectify(a, b)
-            left.append(ra)
-            right.append(rb)
-            tick()
+    with run.stage(sensor.frames_stage):
+        left, right = sensor.read(run)
     depth_key = make_key(base_key, cfg.depth)
     with run.stage("depth"):
-        depth = stages.depth_stage(run, depth_key, left, right, geo.focal_px, geo.baseline_m)
+        depth = sensor.depth(run, depth_key, left, right)
     table_key = make_key(depth_key, cfg.table, ref)
     with run.stage("table"):
         T_world_cam, height_m, _ = stages.table_stage(run, table_key, depth[ref], K)
@@ -135,7 +127,7 @@ def perceive(request: PerceiveRequest, progress: Progress = _no_progress) -> dic
         masks = stages.masks_stage(run, masks_key, left[ref], depth[ref], K, T_world_cam)
     with run.stage("hands"):
         hands_key = make_key(depth_key, cfg.hands, "refined-v2")
-        hands = stages.hands_stage(run, hands_key, left, right, geo, depth)
+        hands = stages.hands_stage(run, hands_key, left, right, sensor.projections, depth)
     kp_cam = np.asarray(hands["keypoints_cam"], np.float64)
     hand_world = T_world_cam.transform_points(np.nan_to_num(kp_cam).reshape(-1, 3))
     hand_world = hand_world.reshape(kp_cam.shape)
@@ -154,9 +146,9 @@ def perceive(request: PerceiveRequest, progress: Progress = _no_progress) -> dic
         )  # fmt: skip
     with run.stage("outputs"):
         objects = _object_specs(request, models, tracks, first)
-        camera = stereo_camera(T_world_cam, geo)
+        camera = sensor.camera(T_world_cam)
         parts = SceneParts(
-            name=f"perceived_{Path(request.left).stem}"[:60].replace(" ", "_"),
+            name=f"perceived_{Path(source_name(request)).stem}"[:60].replace(" ", "_"),
             table_size_xy_m=cfg.table.size_xy_m,
             objects=objects,
             robot_base=request.robot_base,
@@ -169,7 +161,7 @@ def perceive(request: PerceiveRequest, progress: Progress = _no_progress) -> dic
             {n: t.T_world_object for n, t in tracks.items()},
             {n: t.valid for n, t in tracks.items()},
             T_world_cam,
-            f"perceive:{request.left}",
+            f"perceive:{source_name(request)}",
         )
         write_scene(parts, camera, request.out / "scene.yaml")
         save_demo(demo, request.out / "demo.npz")
@@ -179,6 +171,7 @@ def perceive(request: PerceiveRequest, progress: Progress = _no_progress) -> dic
     report = {
         "format_version": QA_FORMAT_VERSION,
         "frames": recording.num_frames,
+        "sensor": sensor.kind,
         "depth_density": float(finite.mean()),
         "camera_height_m": float(height_m),
         "hand_detection_rate": {

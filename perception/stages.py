@@ -4,7 +4,7 @@ the stage cache when its key matches."""
 from __future__ import annotations
 
 import json
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -13,7 +13,6 @@ import trimesh
 from numpy.typing import NDArray
 
 from demobridge_env.pose import Pose
-from perception.calibration import RectifiedGeometry
 from perception.depth import backproject, depth_from_disparity, make_depth_backend
 from perception.geometry.fit import fit_on_table
 from perception.geometry.icp import ObjectModel
@@ -23,6 +22,7 @@ from perception.table import fit_table_plane, world_from_table
 
 if TYPE_CHECKING:
     from perception.pipeline import _Run
+    from perception.rgbd import RGBDRecording
 
 Model = tuple[ObjectModel, trimesh.Trimesh, Path | None]  # model, mesh, written mesh file
 
@@ -45,6 +45,24 @@ def depth_stage(
     for i, (a, b) in enumerate(zip(left, right, strict=True)):
         disp = backend.disparity(a, b)
         out[i] = depth_from_disparity(disp, focal_px, baseline_m, cfg.min_depth_m, cfg.max_depth_m)
+        tick()
+    path = run.cache.path("depth", "npy")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    np.save(path, out)
+    run.cache.store("depth", key, {}, ["npy"])
+    return out
+
+
+def rgbd_depth_stage(run: _Run, key: str, recording: RGBDRecording) -> NDArray[np.float16]:
+    """The RGB-D depth stream as depth (T, H, W) m, float16, NaN where unknown."""
+    cfg = run.request.config.depth
+    if run.cache.hit("depth", key) is not None:
+        return np.load(run.cache.path("depth", "npy"), mmap_mode="r")
+    tick = run.progress("depth", recording.num_frames)
+    w, h = recording.size
+    out = np.empty((recording.num_frames, h, w), np.float16)
+    for i, frame in enumerate(recording.depth_frames(cfg.min_depth_m, cfg.max_depth_m)):
+        out[i] = frame
         tick()
     path = run.cache.path("depth", "npy")
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -109,10 +127,12 @@ def hands_stage(
     run: _Run,
     key: str,
     left: Sequence[NDArray[np.uint8]],
-    right: Sequence[NDArray[np.uint8]],
-    geometry: RectifiedGeometry,
+    right: Sequence[NDArray[np.uint8]] | None,
+    projections: tuple[NDArray[np.float64], NDArray[np.float64] | None],
     depth: NDArray[np.float16],
 ) -> dict[str, Any]:
+    """The hand in both rectified views (``right`` None: the colour view only, lifted with
+    the depth map)."""
     names = ("keypoints_cam", "valid", "left_2d", "right_2d", "left_detected", "right_detected",
              "confidence")  # fmt: skip
     if run.cache.hit("hands", key) is not None:
@@ -124,8 +144,7 @@ def hands_stage(
     tracks = track_hands(
         left,
         right,
-        geometry.P_left,
-        geometry.P_right,
+        *projections,
         depth_at=lambda i: np.asarray(depth[i], np.float32),
         backend=cfg.backend,
         options=cfg.options,

@@ -15,13 +15,14 @@ from perception.config import TrackingConfig
 from perception.geometry.fit import resting_pose
 from perception.geometry.icp import Dofs, IcpResult, ObjectModel, icp, score, truncated_cost
 
-MAX_POINTS = 1500
+MAX_POINTS = 1000
 _REDETECT_YAWS = 12
 AMBIGUITY_MARGIN = 0.15
 DISTINCT_M = 0.01
 STILL_M = 0.002  # a standing fit this close to where it stood ...
 STILL_DEG = 1.5  # ... and turned less than this has not moved
 LIFT_MARGIN = 0.7  # a touched object's free fit wins only at this share of the standing cost
+ON_TABLE_M = 0.002  # ... while the prediction stands this near the table
 
 
 Others = Callable[[int], Sequence[tuple[ObjectModel, NDArray[np.float64]]]]
@@ -167,9 +168,11 @@ def step(
     observe under the hand would wander; the hand's own motion is a second prediction, so a
     hand that turns the object turns it). When that moves it less than ``STILL_M`` and
     ``STILL_DEG``, it did not move (an object at rest stays at rest without evidence, so noise
-    does not random-walk a yaw the points hardly observe). An untouched object that still stands is done; otherwise it is also
-    refined freely, and the standing fit's cost is weighed at ``LIFT_MARGIN``: the free fit
-    wins only when it explains the points clearly better (the object is being lifted). A free
+    does not random-walk a yaw the points hardly observe). An untouched object that still
+    stands is done; otherwise it is also refined freely, and when the prediction stands on the table (within ``ON_TABLE_M``) the
+    standing fit's cost is weighed at ``LIFT_MARGIN``: the free fit wins only when it
+    explains the points clearly better (the object is being lifted). A prediction in the air
+    gets no such preference, so a descending object is not snapped down early. A free
     fit of an untouched object that ends near the table is refined standing again."""
     lam = rotation_prior(config)
     c, iterations = config.max_correspondence_m, config.icp_iterations
@@ -185,7 +188,8 @@ def step(
                 fit = score(model, pts, rest, c)
             if not is_touched and turn_deg(pred, fit.T_world_object) < 1:
                 return [(fit, 1.0)]  # still standing where it stood: the cheap path
-            out.append((fit, LIFT_MARGIN))
+            on_table = abs(pred[2, 3] + model.z_min_m) < ON_TABLE_M
+            out.append((fit, LIFT_MARGIN if on_table else 1.0))
     result = refine(model, pts, pred, config)
     if not passes(result, len(pts), config):
         return out

@@ -41,6 +41,7 @@ MOTIONS = {"lift_place": "hand_rests", "pour": "tilt130", "regrasp": "regrasp"}
 PIXEL_NOISE_PX = 1.0
 MIN_INSIDE = 11  # keypoints in the image for a detector to report the hand
 SENSOR_NOISE = 2.0  # grey levels, per pixel and channel
+COVER_CHECK_M = 0.25
 BLUR_OFFSETS = (-0.25, 0.0, 0.25)  # sub-frame render times: half a frame's exposure
 
 
@@ -61,6 +62,12 @@ def _project(K: NDArray, shift_m: float, pts_cam: NDArray) -> NDArray:
     uvw = pts_cam @ K.T
     uvw[..., 0] += K[0, 0] * shift_m
     return np.asarray(uvw[..., :2] / uvw[..., 2:])
+
+
+def _hand_near(kp: NDArray, T: NDArray, valid: bool) -> bool:
+    """Whether the hand is within ``COVER_CHECK_M`` of an object's origin (worth a cover
+    measurement: farther, it cannot be in front of the object at this view's distances)."""
+    return bool(valid) and float(np.linalg.norm(kp - T[:3, 3], axis=1).min()) < COVER_CHECK_M
 
 
 def _interp_poses(track: NDArray, s: float) -> NDArray:
@@ -165,15 +172,17 @@ def render_recording(
         depth_mm = np.clip(np.round(renderer.render() * 1000.0), 0, 65535).astype(np.uint16)
         cv2.imwrite(str(out / "depth" / f"{i:04d}.png"), depth_mm)
         renderer.disable_depth_rendering()
-        renderer.enable_segmentation_rendering()
-        renderer.update_scene(mdata, camera="left", scene_option=shown)
-        seen = renderer.render()[:, :, 0]
-        renderer.update_scene(mdata, camera="left", scene_option=hidden)
-        whole = renderer.render()[:, :, 0]
-        renderer.disable_segmentation_rendering()
-        for name, gid in geom_of.items():
-            total = int((whole == gid).sum())
-            cover[name][i] = 1.0 - (seen == gid).sum() / total if total else 0.0
+        near = [n for n in geom_of if _hand_near(hand_kp[i], paths.poses[n][i], demo.hand_valid[i])]
+        if body is not None and near:  # the share of each silhouette the hand covers
+            renderer.enable_segmentation_rendering()
+            renderer.update_scene(mdata, camera="left", scene_option=shown)
+            seen = renderer.render()[:, :, 0]
+            renderer.update_scene(mdata, camera="left", scene_option=hidden)
+            whole = renderer.render()[:, :, 0]
+            renderer.disable_segmentation_rendering()
+            for name in near:
+                total = int((whole == geom_of[name]).sum())
+                cover[name][i] = 1.0 - (seen == geom_of[name]).sum() / total if total else 0.0
         if progress is not None:
             progress(i + 1, n)
     renderer.close()

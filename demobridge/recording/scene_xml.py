@@ -73,7 +73,7 @@ def mjcf(parts: SceneParts) -> str:
         bodies.append(parts.hand.bodies_xml())
     right_eye = parts.eye + BASELINE_M * R[:, 0]
     return f"""<mujoco>
-  <visual><global offwidth="{WIDTH}" offheight="{HEIGHT}"/><quality shadowsize="2048"/>
+  <visual><global offwidth="{WIDTH}" offheight="{HEIGHT}"/><quality shadowsize="1024"/>
     <headlight ambient="0.25 0.25 0.25" diffuse="0.2 0.2 0.2"/></visual>
   <asset>{"".join(assets)}</asset>
   <worldbody>

@@ -20,6 +20,7 @@ from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
 Dofs = Literal["full", "upright", "resting", "sliding"]
+CONVERGED = 2e-5  # a step this small (m, rad) ends the iterations: 20 um, 4 arc seconds
 _DOF_COLUMNS: dict[str, list[int]] = {
     "full": [0, 1, 2, 3, 4, 5],  # (omega, v) in the object frame
     "upright": [2, 3, 4, 5],
@@ -140,6 +141,6 @@ def icp(
         dT[:3, :3] = Rotation.from_rotvec(x[:3]).as_matrix()
         dT[:3, 3] = x[3:]
         T_ow = dT @ T_ow
-        if np.linalg.norm(x) < 1e-6 and i > 2:
+        if np.linalg.norm(x) < CONVERGED and i > 2:
             break
     return score(model, observed, np.linalg.inv(T_ow), max_dist_m)

@@ -3,8 +3,11 @@
 Per frame: with the hand in both views, triangulate (``triangulation.lift_stereo``); joints off
 the epipolar line are outliers and take the depth lookup instead, and when most joints are,
 the two detections disagree and the left view's lookup replaces the whole frame. With the hand
-in one view only, look its landmarks up in the depth map (``depth_lookup``). A frame is valid
-when all 21 joints got a point and no bone is longer than a hand's (a gross-error gate).
+in one view only, look its landmarks up in the depth map (``depth_lookup``); an RGB-D camera
+has one view only (``right_frames=None``), so every frame is lifted that way, each joint then
+moved a finger's radius (``refine.JOINT_RADIUS_M``) behind the skin the depth map shows. A
+frame is valid when all 21 joints got a point and no bone is longer than a hand's (a
+gross-error gate).
 
 Then ``refine.refine_hand`` fuses the depth map into the triangulated depth, filters each
 joint over time (filling gaps of a few frames) and holds every bone at the person's length,
@@ -24,7 +27,7 @@ from numpy.typing import ArrayLike, NDArray
 from perception.hands.backend import NUM_LANDMARKS, HandBackend, View, make_backend
 from perception.hands.depth_lookup import check_depth, lift_left, lift_right
 from perception.hands.errors import HandTrackingError, NoHandError
-from perception.hands.refine import refine_hand
+from perception.hands.refine import JOINT_RADIUS_M, refine_hand
 from perception.hands.triangulation import RectifiedPair, lift_stereo
 
 DepthAt = Callable[[int], NDArray[np.float64]]
@@ -144,9 +147,9 @@ def _lift(
 
 def track_hands(
     left_frames: Sequence[NDArray[np.uint8]],
-    right_frames: Sequence[NDArray[np.uint8]],
+    right_frames: Sequence[NDArray[np.uint8]] | None,
     P_left: ArrayLike,
-    P_right: ArrayLike,
+    P_right: ArrayLike | None,
     depth_at: DepthAt | None = None,
     backend: str = "mediapipe",
     options: Mapping[str, Any] | None = None,
@@ -155,22 +158,34 @@ def track_hands(
     """The hand's 21 joints in the rectified left camera over a rectified stereo recording.
 
     ``depth_at(t)`` gives frame t's depth map (H, W) m in the rectified left camera (NaN where
-    unknown); it is called only for frames that need the one-view fallback. Raises
-    ``NoHandError`` when neither view shows a hand in any frame, ``HandTrackingError`` for a
-    corrupt frame or mismatched views, ``HandWorkerError`` when the worker fails.
+    unknown); it is called only for frames that need the one-view fallback. With
+    ``right_frames`` None (an RGB-D camera: ``P_left`` its ``[K | 0]``, ``P_right`` unused and
+    may be None), only the left view is searched and every frame is lifted with ``depth_at``
+    (plus the joint's radius); ``detected["right"]`` is all False. Raises ``NoHandError``
+    when neither view shows a hand in any frame, ``HandTrackingError`` for a corrupt frame or
+    mismatched views, ``HandWorkerError`` when the worker fails.
     """
-    pair = RectifiedPair.from_projections(P_left, P_right)
+    one_view = right_frames is None
+    if one_view and depth_at is None:
+        raise HandTrackingError("one view (right_frames None) needs depth_at to lift the hand")
+    if not one_view and P_right is None:
+        raise HandTrackingError("P_right is needed with right_frames")
+    pair = RectifiedPair.from_projections(P_left, _placeholder_right(P_left, P_right))
     config = config or LiftConfig()
     count = len(left_frames)
-    if count != len(right_frames) or count == 0:
+    if count == 0 or (right_frames is not None and count != len(right_frames)):
         raise HandTrackingError(
             f"the views need the same, non-zero number of frames: left {count}, "
-            f"right {len(right_frames)}"
+            f"right {'none' if right_frames is None else len(right_frames)}"
         )
     size: list[tuple[int, int]] = []
-    uv: dict[str, NDArray[np.float64]] = {}
-    found: dict[str, NDArray[np.bool_]] = {}
-    views: tuple[tuple[View, Sequence[Any]], ...] = (("left", left_frames), ("right", right_frames))
+    uv: dict[str, NDArray[np.float64]] = {
+        "right": np.full((count, NUM_LANDMARKS, 2), np.nan),
+    }
+    found: dict[str, NDArray[np.bool_]] = {"right": np.zeros(count, bool)}
+    views: tuple[tuple[View, Sequence[Any]], ...] = (("left", left_frames),)
+    if right_frames is not None:
+        views += (("right", right_frames),)
     hand_backend = make_backend(backend, options or {})
     try:
         for view, frames in views:
@@ -179,15 +194,17 @@ def track_hands(
     finally:
         hand_backend.close()
     if not (found["left"] | found["right"]).any():
-        raise NoHandError(
-            f"no hand in any of the {count} frames of either view (backend {backend!r})"
-        )
+        where = "the colour view" if one_view else "either view"
+        raise NoHandError(f"no hand in any of the {count} frames of {where} (backend {backend!r})")
     points, ok, lifted_by = _lift(pair, uv, found, depth_at, size[0], config)
+    if one_view:  # the depth map shows the skin: the joint lies a finger's radius behind it
+        with np.errstate(invalid="ignore"):
+            points = points * (1.0 + JOINT_RADIUS_M / points[..., 2])[..., None]
     if config.refine:
         stereo = ok & (lifted_by == "stereo")[:, None]
         points, valid, confidence = refine_hand(pair, points, stereo, uv["left"], depth_at)
     else:
-        valid = ok.all(axis=1)
+        valid = np.asarray(ok.all(axis=1))
         points[~valid] = np.nan
         confidence = np.where(valid[:, None], 1.0, 0.0) * np.ones((1, NUM_LANDMARKS))
     lifted_by[~valid & (lifted_by != "rejected")] = "none"
@@ -198,4 +215,17 @@ def track_hands(
             f"{config.max_epipolar_px} px"
             + ("" if depth_at else ", and no depth_at was given for the one-view fallback")
         )
-    return HandTracks(points, valid, uv, found, lifted_by, confidence)
+    landmarks = {"left": uv["left"], "right": uv["right"]}
+    detected = {"left": found["left"], "right": found["right"]}
+    return HandTracks(points, valid, landmarks, detected, lifted_by, confidence)
+
+
+def _placeholder_right(P_left: ArrayLike, P_right: ArrayLike | None) -> ArrayLike:
+    """``P_right``, or for one view a right camera 1 m along x (it is never used: no right
+    landmarks, so no triangulation and no right-view depth lookup)."""
+    if P_right is not None:
+        return P_right
+    P = np.array(P_left, dtype=np.float64)
+    if P.shape == (3, 4):
+        P[0, 3] = -P[0, 0] * 1.0
+    return P

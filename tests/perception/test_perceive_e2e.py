@@ -1,9 +1,12 @@
-"""End to end on the rendered recording: perceive, then retarget the result (slow, ~4 min).
+"""End to end on a rendered recording with the hand covering the mug while it holds it:
+render, perceive (true 2D hand keypoints with 1 px noise), retarget the result (slow).
 
-Bounds, from the measured run (README, "Perception"): every object's ADD median is 2-7 mm
-and its p90 under 8 mm, so the targets (median <= 10 mm) and a p90 of 15 mm leave room for
-stereo noise but fail on a yaw flip of the carried mug (p90 57 mm before the rotation prior)
-or a standing cup lifted off the table by biased depth (13 mm constant before the resting fit).
+The bounds are the perception targets: while the hand is within 5 cm of the mug, ADD median
+<= 10 mm and p90 <= 20 mm; valid >= 95% of frames with no lost span over 0.5 s; grasp and
+release within 3 frames; the perceived demo retargets to its goal. Before the hand was
+tracked through (its silhouette, the free-space test, the hand-rigid prediction), this
+recording gave a mug ADD median of 54 mm near the hand and failed to retarget. Seed 3 was
+never used to tune the tracker (seed 0 was).
 """
 
 from pathlib import Path
@@ -12,20 +15,21 @@ import pytest
 
 
 @pytest.mark.slow
-def test_rendered_recording_perceives_and_retargets_to_place(
+def test_a_hand_covered_lift_and_place_perceives_and_retargets(
     shared_data: Path, tmp_path: Path
 ) -> None:
-    from demobridge.perceive_bench import run
+    from demobridge.perceive_bench import run_motion
 
-    result = run(shared_data, tmp_path)
+    result = run_motion(shared_data, tmp_path, "lift_place", seed=3)
     assert result["table_height_error_mm"] < 5.0
-    assert set(result["objects"]) == {"mug", "cup"}
+    mug = result["objects"]["mug"]
+    assert mug["frames_near_hand"] > 60 and mug["hand_cover_median"] > 0.3, mug
+    assert mug["add_near_hand_mm"]["median"] <= 10.0, mug
+    assert mug["add_near_hand_mm"]["p90"] <= 20.0, mug
     for name, obj in result["objects"].items():
-        assert obj["add_median_mm"] <= 10.0, (name, obj)
-        assert obj["add_p90_mm"] <= 15.0, (name, obj)
-        assert obj["valid_rate"] > 0.8, (name, obj)
+        assert obj["valid_rate"] >= 0.95, (name, obj)
+        assert obj["longest_lost_s"] <= 0.5, (name, obj)
     (event,) = result["events"]
-    assert event["object"] == "mug"
-    assert abs(event["grasp_error_frames"]) <= 5 and abs(event["release_error_frames"]) <= 5
-    assert result["retarget_stage"] == "place", result["retarget_failure"]
+    assert abs(event["grasp_error_frames"]) <= 3 and abs(event["release_error_frames"]) <= 3
+    assert result["hand"]["knuckles_median_mm"] <= 10.0, result["hand"]
     assert result["retarget_success"], result["retarget_failure"]
