@@ -9,8 +9,12 @@ objects, the pixels the hand's silhouette covers (``perception.hand_mask``, draw
 each prediction (``track_steps.step``); a refinement passes the gate on its fitness,
 residual, point count and turn, and then on the free-space test (``perception.visibility``):
 a pose whose camera-facing surface the camera sees through (depth farther than the model)
-by more than ``max_violation`` is rejected. The pass with the lowest truncated cost plus
-``violation_weight`` times its violation is the frame's pose.
+by more than ``max_violation`` is rejected (when at least ``MIN_CHECKED`` of its points
+could be checked; fewer weigh in proportionally). The pass with the lowest truncated cost
+plus ``violation_weight`` times its violation is the frame's pose. For a carried object it
+is fused with the hand's prediction, the fit on ``n`` points weighing ``n / (n +
+FUSE_POINTS)``: a cup 60% covered, with depth on a few dozen points of its plain side, is
+placed mostly by the hand.
 
 A frame where no prediction passes is bridged when the cause is plain: an object that no
 hand touches and that stands on the table stays where it stands, and a held object follows
@@ -65,6 +69,8 @@ def _spans(mask: NDArray[np.bool_]) -> list[list[int]]:
 
 
 HOLD_BLEND = 0.15
+MIN_CHECKED = 40  # the free-space test rejects a pose only on this many checked points
+FUSE_POINTS = 150  # a carried object's fit on n points counts n / (n + this) against the hand's
 BELOW_TABLE_M = 0.005  # a pose sinking deeper into the table is not a pose
 
 
@@ -105,9 +111,10 @@ class _Frame:
         if self.view is None:
             return 0.0
         vis = visibility(self.model, T, self.view)
-        if vis.violation > self.config.max_violation:
+        evidence = min(1.0, vis.checked / MIN_CHECKED)  # few checked points prove little
+        if vis.violation > self.config.max_violation and evidence == 1.0:
             return float("inf")
-        return self.config.violation_weight * vis.violation
+        return self.config.violation_weight * vis.violation * evidence
 
     def hand_prediction(self, state: _State) -> NDArray | None:
         if self.hand_T is None or state.T_hand_object is None:
@@ -216,6 +223,8 @@ def track_object(
                     result = redetect(model, pts, state.last, config, seeds, frame.penalty)
             if result is not None:
                 T = result.T_world_object
+                if by_hand is not None and not standing:  # fuse with the hand's prediction
+                    T = _blend(by_hand, T, len(pts) / (len(pts) + FUSE_POINTS))
                 state.velocity = T[:3, 3] - state.last[:3, 3]
                 state.last, state.misses, state.bridged = T, 0, 0
                 valid[i] = True
