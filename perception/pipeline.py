@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Iterator, Mapping
+from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -117,17 +118,22 @@ def perceive(request: PerceiveRequest, progress: Progress = _no_progress) -> dic
     with run.stage(sensor.frames_stage):
         left, right = sensor.read(run)
     depth_key = make_key(base_key, cfg.depth)
-    with run.stage("depth"):
-        depth = sensor.depth(run, depth_key, left, right)
+    hands_key = make_key(depth_key, cfg.hands, "refined-v2")
+    with ThreadPoolExecutor(1) as pool:  # the hand detector works beside the depth stage
+        detecting = stages.start_hand_detection(run, hands_key, left, right, pool)
+        with run.stage("depth"):
+            depth = sensor.depth(run, depth_key, left, right)
+        with run.stage("hands"):
+            detections = detecting.result() if detecting is not None else None
+            hands = stages.hands_stage(
+                run, hands_key, left, right, sensor.projections, depth, detections
+            )
     table_key = make_key(depth_key, cfg.table, ref)
     with run.stage("table"):
         T_world_cam, height_m, _ = stages.table_stage(run, table_key, depth[ref], K)
     masks_key = make_key(table_key, cfg.masks, [p.__dict__ for p in request.prompts])
     with run.stage("masks"):
         masks = stages.masks_stage(run, masks_key, left[ref], depth[ref], K, T_world_cam)
-    with run.stage("hands"):
-        hands_key = make_key(depth_key, cfg.hands, "refined-v2")
-        hands = stages.hands_stage(run, hands_key, left, right, sensor.projections, depth)
     kp_cam = np.asarray(hands["keypoints_cam"], np.float64)
     hand_world = T_world_cam.transform_points(np.nan_to_num(kp_cam).reshape(-1, 3))
     hand_world = hand_world.reshape(kp_cam.shape)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Sequence
+from concurrent.futures import Executor, Future
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -21,6 +22,7 @@ from perception.masks import make_mask_backend
 from perception.table import fit_table_plane, world_from_table
 
 if TYPE_CHECKING:
+    from perception.hands.tracker import Detections
     from perception.pipeline import _Run
     from perception.rgbd import RGBDRecording
 
@@ -123,6 +125,23 @@ def masks_stage(
     return masks
 
 
+def start_hand_detection(
+    run: _Run,
+    key: str,
+    left: Sequence[NDArray[np.uint8]],
+    right: Sequence[NDArray[np.uint8]] | None,
+    pool: Executor,
+) -> Future[Detections] | None:
+    """The hand detector's 2D landmarks, computing in ``pool`` (the detector runs in its own
+    process, so this overlaps the depth stage); None when the hands stage is cached."""
+    if run.cache.hit("hands", key) is not None:
+        return None
+    from perception.hands.tracker import detect_hands
+
+    cfg = run.request.config.hands
+    return pool.submit(detect_hands, left, right, cfg.backend, cfg.options)
+
+
 def hands_stage(
     run: _Run,
     key: str,
@@ -130,9 +149,10 @@ def hands_stage(
     right: Sequence[NDArray[np.uint8]] | None,
     projections: tuple[NDArray[np.float64], NDArray[np.float64] | None],
     depth: NDArray[np.float16],
+    detections: Detections | None = None,
 ) -> dict[str, Any]:
     """The hand in both rectified views (``right`` None: the colour view only, lifted with
-    the depth map)."""
+    the depth map); ``detections`` from ``start_hand_detection`` when it ran."""
     names = ("keypoints_cam", "valid", "left_2d", "right_2d", "left_detected", "right_detected",
              "confidence")  # fmt: skip
     if run.cache.hit("hands", key) is not None:
@@ -148,6 +168,7 @@ def hands_stage(
         depth_at=lambda i: np.asarray(depth[i], np.float32),
         backend=cfg.backend,
         options=cfg.options,
+        detections=detections,
     )
     out = {
         "keypoints_cam": tracks.keypoints_cam,

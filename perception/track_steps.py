@@ -169,9 +169,9 @@ def step(
     hand that turns the object turns it). When that moves it less than ``STILL_M`` and
     ``STILL_DEG``, it did not move (an object at rest stays at rest without evidence, so noise
     does not random-walk a yaw the points hardly observe). An untouched object that still
-    stands is done; otherwise it is also refined freely, and when the prediction stands on the table (within ``ON_TABLE_M``) the
-    standing fit's cost is weighed at ``LIFT_MARGIN``: the free fit wins only when it
-    explains the points clearly better (the object is being lifted). A prediction in the air
+    stands is done; otherwise it is also refined freely, and when the prediction stands on
+    the table (within ``ON_TABLE_M``) the standing fit's cost is weighed at ``LIFT_MARGIN``:
+    the free fit wins only when it explains the points clearly better (the object is being lifted). A prediction in the air
     gets no such preference, so a descending object is not snapped down early. A free
     fit of an untouched object that ends near the table is refined standing again."""
     lam = rotation_prior(config)

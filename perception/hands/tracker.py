@@ -30,6 +30,7 @@ from perception.hands.errors import HandTrackingError, NoHandError
 from perception.hands.refine import JOINT_RADIUS_M, refine_hand
 from perception.hands.triangulation import RectifiedPair, lift_stereo
 
+Detections = tuple[dict[str, NDArray[np.float64]], dict[str, NDArray[np.bool_]], tuple[int, int]]
 DepthAt = Callable[[int], NDArray[np.float64]]
 # MediaPipe's kinematic tree: the parent of every joint but the wrist (joint 0).
 PARENTS = np.array([0, 0, 1, 2, 3, 0, 5, 6, 7, 0, 9, 10, 11, 0, 13, 14, 15, 0, 17, 18, 19])
@@ -145,39 +146,15 @@ def _lift(
     return points, ok, lifted_by
 
 
-def track_hands(
+def detect_hands(
     left_frames: Sequence[NDArray[np.uint8]],
     right_frames: Sequence[NDArray[np.uint8]] | None,
-    P_left: ArrayLike,
-    P_right: ArrayLike | None,
-    depth_at: DepthAt | None = None,
     backend: str = "mediapipe",
     options: Mapping[str, Any] | None = None,
-    config: LiftConfig | None = None,
-) -> HandTracks:
-    """The hand's 21 joints in the rectified left camera over a rectified stereo recording.
-
-    ``depth_at(t)`` gives frame t's depth map (H, W) m in the rectified left camera (NaN where
-    unknown); it is called only for frames that need the one-view fallback. With
-    ``right_frames`` None (an RGB-D camera: ``P_left`` its ``[K | 0]``, ``P_right`` unused and
-    may be None), only the left view is searched and every frame is lifted with ``depth_at``
-    (plus the joint's radius); ``detected["right"]`` is all False. Raises ``NoHandError``
-    when neither view shows a hand in any frame, ``HandTrackingError`` for a corrupt frame or
-    mismatched views, ``HandWorkerError`` when the worker fails.
-    """
-    one_view = right_frames is None
-    if one_view and depth_at is None:
-        raise HandTrackingError("one view (right_frames None) needs depth_at to lift the hand")
-    if not one_view and P_right is None:
-        raise HandTrackingError("P_right is needed with right_frames")
-    pair = RectifiedPair.from_projections(P_left, _placeholder_right(P_left, P_right))
-    config = config or LiftConfig()
+) -> Detections:
+    """The 2D landmarks and detections of each view, and the frames' (H, W): the part of
+    ``track_hands`` that needs no depth, so it can run while the depth is computed."""
     count = len(left_frames)
-    if count == 0 or (right_frames is not None and count != len(right_frames)):
-        raise HandTrackingError(
-            f"the views need the same, non-zero number of frames: left {count}, "
-            f"right {'none' if right_frames is None else len(right_frames)}"
-        )
     size: list[tuple[int, int]] = []
     uv: dict[str, NDArray[np.float64]] = {
         "right": np.full((count, NUM_LANDMARKS, 2), np.nan),
@@ -193,10 +170,51 @@ def track_hands(
             uv[view], found[view] = _detect(hand_backend, backend, checked, view, count)
     finally:
         hand_backend.close()
+    return uv, found, size[0]
+
+
+def track_hands(
+    left_frames: Sequence[NDArray[np.uint8]],
+    right_frames: Sequence[NDArray[np.uint8]] | None,
+    P_left: ArrayLike,
+    P_right: ArrayLike | None,
+    depth_at: DepthAt | None = None,
+    backend: str = "mediapipe",
+    options: Mapping[str, Any] | None = None,
+    config: LiftConfig | None = None,
+    detections: Detections | None = None,
+) -> HandTracks:
+    """The hand's 21 joints in the rectified left camera over a rectified stereo recording.
+
+    ``depth_at(t)`` gives frame t's depth map (H, W) m in the rectified left camera (NaN where
+    unknown); it is called only for frames that need the one-view fallback. With
+    ``right_frames`` None (an RGB-D camera: ``P_left`` its ``[K | 0]``, ``P_right`` unused and
+    may be None), only the left view is searched and every frame is lifted with ``depth_at``
+    (plus the joint's radius); ``detected["right"]`` is all False. Raises ``NoHandError``
+    when neither view shows a hand in any frame, ``HandTrackingError`` for a corrupt frame or
+    mismatched views, ``HandWorkerError`` when the worker fails. ``detections`` are
+    ``detect_hands``' result when it ran already (beside the depth stage, say).
+    """
+    one_view = right_frames is None
+    if one_view and depth_at is None:
+        raise HandTrackingError("one view (right_frames None) needs depth_at to lift the hand")
+    if not one_view and P_right is None:
+        raise HandTrackingError("P_right is needed with right_frames")
+    pair = RectifiedPair.from_projections(P_left, _placeholder_right(P_left, P_right))
+    config = config or LiftConfig()
+    count = len(left_frames)
+    if count == 0 or (right_frames is not None and count != len(right_frames)):
+        raise HandTrackingError(
+            f"the views need the same, non-zero number of frames: left {count}, "
+            f"right {'none' if right_frames is None else len(right_frames)}"
+        )
+    if detections is None:
+        detections = detect_hands(left_frames, right_frames, backend, options)
+    uv, found, image_hw = detections
     if not (found["left"] | found["right"]).any():
         where = "the colour view" if one_view else "either view"
         raise NoHandError(f"no hand in any of the {count} frames of {where} (backend {backend!r})")
-    points, ok, lifted_by = _lift(pair, uv, found, depth_at, size[0], config)
+    points, ok, lifted_by = _lift(pair, uv, found, depth_at, image_hw, config)
     if one_view:  # the depth map shows the skin: the joint lies a finger's radius behind it
         with np.errstate(invalid="ignore"):
             points = points * (1.0 + JOINT_RADIUS_M / points[..., 2])[..., None]
