@@ -167,13 +167,15 @@ def step(
     horizontal position are refined; touched, only its position (a yaw the points hardly
     observe under the hand would wander; the hand's own motion is a second prediction, so a
     hand that turns the object turns it). When that moves it less than ``STILL_M`` and
-    ``STILL_DEG``, it did not move (an object at rest stays at rest without evidence, so noise
-    does not random-walk a yaw the points hardly observe). An untouched object that still
-    stands is done; otherwise it is also refined freely, and when the prediction stands on
-    the table (within ``ON_TABLE_M``) the standing fit's cost is weighed at ``LIFT_MARGIN``:
-    the free fit wins only when it explains the points clearly better (the object is being lifted). A prediction in the air
-    gets no such preference, so a descending object is not snapped down early. A free
-    fit of an untouched object that ends near the table is refined standing again."""
+    ``STILL_DEG``, it did not move: an object at rest stays at rest without evidence, so
+    noise does not random-walk it.
+
+    An untouched object that still stands is done. Otherwise it is also refined freely. When
+    the prediction stands on the table (within ``ON_TABLE_M``), the standing fit's cost is
+    weighed at ``LIFT_MARGIN``: the free fit wins only when it explains the points clearly
+    better (the object is being lifted). A prediction in the air gets no such preference, so
+    a descending object is not snapped down early. A free fit of an untouched object that
+    ends near the table is refined standing again."""
     lam = rotation_prior(config)
     c, iterations = config.max_correspondence_m, config.icp_iterations
     is_touched = touched(model, pred, hand_world, config.touch_m)
