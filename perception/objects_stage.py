@@ -72,6 +72,25 @@ class FrameSource:
         return np.asarray(backproject(d, self.K) @ self.T[:3, :3].T + self.T[:3, 3])
 
 
+VISIT_M = 0.12
+
+
+def visit_order(
+    models: Mapping[str, ObjectModel],
+    first: Mapping[str, NDArray[np.float64]],
+    hand_world: NDArray[np.float64],
+) -> list[str]:
+    """The objects by the number of frames the hand comes within ``VISIT_M`` of where each
+    first stood, most first (ties keep the given order)."""
+    visits = {}
+    for name, model in models.items():
+        centre = first[name][:3, :3] @ model.points.mean(axis=0) + first[name][:3, 3]
+        with np.errstate(invalid="ignore"):
+            d = np.linalg.norm(hand_world - centre, axis=-1)
+        visits[name] = int((np.nanmin(np.where(np.isfinite(d), d, np.inf), axis=1) < VISIT_M).sum())
+    return sorted(models, key=lambda n: -visits[n])
+
+
 def track_all(
     models: Mapping[str, ObjectModel],
     first: Mapping[str, NDArray[np.float64]],
@@ -84,7 +103,9 @@ def track_all(
     progress: Progress,
 ) -> dict[str, ObjectTrack]:
     """Track every object in turn; the ones tracked already are dropped from the others'
-    points at their tracked poses, the rest at their first poses."""
+    points at their tracked poses, the rest at their first poses. The objects the hand
+    visits most go first (``visit_order``): a cup carried over a standing mug is tracked
+    before the mug, so its points are dropped from the mug's where it really is."""
     n = len(hand_world)
     frames = hand_frames(hand_world)
     tracks: dict[str, ObjectTrack] = {}
@@ -99,7 +120,8 @@ def track_all(
 
         return at
 
-    for name, model in models.items():
+    for name in visit_order(models, first, hand_world):
+        model = models[name]
         tracks[name] = track_object(
             model,
             first[name],

@@ -21,6 +21,7 @@ AMBIGUITY_MARGIN = 0.15
 DISTINCT_M = 0.01
 STILL_M = 0.002  # a standing fit this close to where it stood ...
 STILL_DEG = 1.5  # ... and turned less than this has not moved
+JUMP_M, JUMP_DEG = 0.003, 3.0  # an untouched standing object's fit moving more is refused
 LIFT_MARGIN = 0.7  # a touched object's free fit wins only at this share of the standing cost
 ON_TABLE_M = 0.002  # ... while the prediction stands this near the table
 
@@ -148,6 +149,11 @@ def touched(model: ObjectModel, T: NDArray, hand_world: NDArray | None, touch_m:
     return bool(d.min() < touch_m)
 
 
+def _away(hand_world: NDArray | None) -> bool:
+    """Whether the hand is seen at all (then ``touched`` False means it is away)."""
+    return hand_world is not None and bool(np.isfinite(hand_world).all())
+
+
 def _moved_m(T_a: NDArray, T_b: NDArray) -> float:
     return float(np.linalg.norm(T_a[:3, 3] - T_b[:3, 3]))
 
@@ -168,7 +174,10 @@ def step(
     observe under the hand would wander; the hand's own motion is a second prediction, so a
     hand that turns the object turns it). When that moves it less than ``STILL_M`` and
     ``STILL_DEG``, it did not move: an object at rest stays at rest without evidence, so
-    noise does not random-walk it.
+    noise does not random-walk it. With the hand seen away from it, only the standing fit is
+    tried, and one that jumps by more than ``JUMP_M`` or ``JUMP_DEG`` is refused (no fit: the
+    tracker keeps it where it stood): something else's points pulled it, since nothing moved
+    it.
 
     An untouched object that still stands is done. Otherwise it is also refined freely. When
     the prediction stands on the table (within ``ON_TABLE_M``), the standing fit's cost is
@@ -184,6 +193,17 @@ def step(
     if rest is not None:
         dofs: Dofs = "sliding" if is_touched else "resting"
         fit = icp(model, pts, rest, iterations, c, dofs=dofs, rotation_prior_m2=lam)
+        if _away(hand_world) and not is_touched:  # nothing moves it: it stands, or no fit
+            jumped = (
+                _moved_m(rest, fit.T_world_object) > JUMP_M
+                or turn_deg(rest, fit.T_world_object) > JUMP_DEG
+            )
+            if jumped or not passes(fit, len(pts), config):
+                return []
+            if _moved_m(rest, fit.T_world_object) < STILL_M:
+                if turn_deg(rest, fit.T_world_object) < STILL_DEG:
+                    fit = score(model, pts, rest, c)
+            return [(fit, 1.0)]
         if passes(fit, len(pts), config):
             still = _moved_m(rest, fit.T_world_object) < STILL_M
             if still and turn_deg(rest, fit.T_world_object) < STILL_DEG:

@@ -11,14 +11,16 @@ residual, point count and turn, and then on the free-space test (``perception.vi
 a pose whose camera-facing surface the camera sees through (depth farther than the model)
 by more than ``max_violation`` is rejected (when at least ``MIN_CHECKED`` of its points
 could be checked; fewer weigh in proportionally). The pass with the lowest truncated cost
-plus ``violation_weight`` times its violation is the frame's pose. For a carried object it
-is fused with the hand's prediction, the fit on ``n`` points weighing ``n / (n +
+plus ``violation_weight`` times its violation beyond ``VIOLATION_SLACK`` is the frame's pose
+(below the slack, a near pose's silhouette edges and depth noise decide nothing). For a
+carried object it is fused with the hand's prediction, the fit on ``n`` points weighing ``n / (n +
 FUSE_POINTS)``: a cup 60% covered, with depth on a few dozen points of its plain side, is
 placed mostly by the hand.
 
 A frame where no prediction passes is bridged when the cause is plain: an object that no
-hand touches and that stands on the table stays where it stands, and a held object follows
-the hand, for at most ``bridge_s`` seconds; the frame is valid and marked bridged. Past that,
+hand touches and that stands on the table stays where it stands (for as long as it is
+hidden: nothing moves it), and a held object follows the hand for at most ``bridge_s``
+seconds; the frame is valid and marked bridged. Past that,
 or with nothing to follow, the frame is invalid, the pose is held, and every ``lost_after``
 invalid frames in a row the object is re-detected around the hand's prediction and the last
 good pose (``track_steps.redetect``). Spans bridged or lost are reported per object.
@@ -69,6 +71,8 @@ def _spans(mask: NDArray[np.bool_]) -> list[list[int]]:
 
 
 HOLD_BLEND = 0.15
+HAND_DOUBT = 1.3  # a standing object follows the touching hand at this share of the cost
+VIOLATION_SLACK = 0.15  # a violation under this is a near pose's blur at the silhouette
 MIN_CHECKED = 40  # the free-space test rejects a pose only on this many checked points
 FUSE_POINTS = 150  # a carried object's fit on n points counts n / (n + this) against the hand's
 BELOW_TABLE_M = 0.005  # a pose sinking deeper into the table is not a pose
@@ -114,7 +118,8 @@ class _Frame:
         evidence = min(1.0, vis.checked / MIN_CHECKED)  # few checked points prove little
         if vis.violation > self.config.max_violation and evidence == 1.0:
             return float("inf")
-        return self.config.violation_weight * vis.violation * evidence
+        excess = max(0.0, vis.violation - VIOLATION_SLACK)  # edges and noise cost nothing
+        return self.config.violation_weight * excess * evidence
 
     def hand_prediction(self, state: _State) -> NDArray | None:
         if self.hand_T is None or state.T_hand_object is None:
@@ -135,12 +140,16 @@ def _bridge(frame: _Frame, state: _State, by_hand: NDArray | None, held: bool) -
     return min(scored, key=lambda x: (x[0], x[1]))[2] if scored else None
 
 
-def _best(frame: _Frame, pts: NDArray, predictions: list[NDArray]) -> IcpResult | None:
-    """The passing fit with the lowest weighted truncated cost plus free-space penalty."""
+def _best(
+    frame: _Frame, pts: NDArray, predictions: list[NDArray], doubt: float = 1.0
+) -> IcpResult | None:
+    """The passing fit with the lowest weighted truncated cost plus free-space penalty; the
+    fits of every prediction after the first have their cost weighed by ``doubt``."""
     c = frame.config.max_correspondence_m
     best: tuple[float, IcpResult] | None = None
-    for pred in predictions:
+    for k, pred in enumerate(predictions):
         for result, weight in step(frame.model, pts, pred, frame.hand, frame.config):
+            weight *= doubt if k else 1.0
             cost = weight * truncated_cost(frame.model, pts, result.T_world_object, c)
             cost += frame.penalty(result.T_world_object)
             if np.isfinite(cost) and (best is None or cost < best[0]):
@@ -217,7 +226,8 @@ def track_object(
             )
             result: IcpResult | None = None
             if len(pts) >= config.min_points:
-                result = _best(frame, pts, predictions)
+                # a standing object moves with a hand that touches it only on clear evidence
+                result = _best(frame, pts, predictions, HAND_DOUBT if standing else 1.0)
                 if redetecting and result is None:
                     seeds = [by_hand] if by_hand is not None else []
                     result = redetect(model, pts, state.last, config, seeds, frame.penalty)
@@ -231,9 +241,9 @@ def track_object(
                 fitness[i], residual[i] = result.fitness, result.residual_m
             elif (
                 state.misses == 0
-                and state.bridged < max_bridge
                 and (bridge := _bridge(frame, state, by_hand, held)) is not None
-            ):
+                and (state.bridged < max_bridge or (bridge is state.last and not held))
+            ):  # the hand carries it for at most bridge_s; untouched, it stands where it stood
                 state.velocity = bridge[:3, 3] - state.last[:3, 3]
                 state.last = bridge
                 state.bridged += 1
