@@ -1,6 +1,6 @@
 # Two entry points do all the set-up on a fresh machine:
 #   make demo   -- retarget the bundled mug-on-plate demo: report, video, LeRobot dataset
-#   make test   -- lint, type-check, the fast suite, then the slow suite
+#   make test   -- lint, type-check, the docs site (strict), the fast suite, then the slow suite
 PYTHON := $(shell scripts/find_python.sh)
 VENV := .venv
 PY := $(VENV)/bin/python
@@ -8,13 +8,13 @@ STAMP := $(VENV)/.installed
 export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= egl
 
-.PHONY: setup demo test test-fast test-slow lint bench fuzz clean
+.PHONY: setup demo test test-fast test-slow lint docs bench fuzz clean
 
 $(STAMP): pyproject.toml constraints.txt scripts/install_system_deps.sh scripts/hands_requirements.txt scripts/setup_hands_venv.sh
 	scripts/install_system_deps.sh
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -c constraints.txt -e '.[dev,lerobot,fast,ray,ui]'
+	$(PY) -m pip install -q -c constraints.txt -e '.[dev,lerobot,fast,ray,ui,docs]'
 	scripts/setup_hands_venv.sh $(PYTHON)
 	touch $(STAMP)
 
@@ -34,7 +34,19 @@ test-fast: $(STAMP)
 test-slow: $(STAMP)
 	$(PY) -m pytest -q -m slow
 
-test: lint test-fast test-slow
+# The docs site (mkdocs.yml, docs/) into site/, in strict mode: a broken link, anchor or API
+# reference fails it. Installs the docs extra into .venv when mkdocs is missing.
+docs:
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	test -x $(VENV)/bin/mkdocs || $(PY) -m pip install -q -c constraints.txt -e '.[docs]'
+	NO_MKDOCS_2_WARNING=1 $(VENV)/bin/mkdocs build --strict -d site
+
+# Under `make -j test`, build the docs only after the set-up, never beside it.
+ifneq ($(filter test,$(MAKECMDGOALS)),)
+docs: | $(STAMP)
+endif
+
+test: lint docs test-fast test-slow
 
 # A long seeded fuzz run of the scene, demo, config and CLI readers (10,000 inputs per target).
 fuzz: $(STAMP)
@@ -45,4 +57,4 @@ bench: $(STAMP)
 	$(VENV)/bin/demobridge bench env
 
 clean:
-	rm -rf $(VENV) .venv-hands build dist *.egg-info runs
+	rm -rf $(VENV) .venv-hands build dist *.egg-info runs site
