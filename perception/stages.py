@@ -4,7 +4,7 @@ the stage cache when its key matches."""
 from __future__ import annotations
 
 import json
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from concurrent.futures import Executor, Future
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -20,6 +20,7 @@ from perception.geometry.icp import ObjectModel
 from perception.geometry.reconstruct import reconstruct
 from perception.masks import make_mask_backend
 from perception.table import fit_table_plane, world_from_table
+from perception.visibility import VIOLATION_SLACK, FrameView, visibility
 
 if TYPE_CHECKING:
     from perception.hands.tracker import Detections
@@ -222,7 +223,8 @@ def geometry_stage(
             else:
                 mesh = meshes[name]
                 model = ObjectModel.from_mesh(mesh, cfg.model_points)
-                fit = fit_on_table(model, pts, cfg, name)
+                view = FrameView(d, K, T_world_cam.inverse().as_matrix())
+                fit = fit_on_table(model, pts, cfg, name, penalty=_free_space(model, view))
                 first[name] = fit.T_world_object
                 info[name] = {"fitness": fit.fitness, "residual_m": fit.residual_m}
             info[name]["T_world_object"] = first[name].tolist()
@@ -231,6 +233,15 @@ def geometry_stage(
         files: list[str] = []
         run.cache.store("geometry", key, {"objects": info}, files)
     return models, first, info
+
+
+def _free_space(model: ObjectModel, view: FrameView) -> Callable[[NDArray[np.float64]], float]:
+    """The free-space violation beyond its slack, as ``perception.tracking`` weighs it."""
+
+    def penalty(T: NDArray[np.float64]) -> float:
+        return max(0.0, visibility(model, T, view).violation - VIOLATION_SLACK)
+
+    return penalty
 
 
 def _load_mesh(path: Path) -> trimesh.Trimesh:

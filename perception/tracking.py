@@ -39,7 +39,7 @@ from perception.config import TrackingConfig
 from perception.geometry.fit import resting_pose
 from perception.geometry.icp import IcpResult, ObjectModel, truncated_cost
 from perception.track_steps import Others, redetect, select_points, step, touched
-from perception.visibility import FrameView, visibility
+from perception.visibility import VIOLATION_SLACK, FrameView, visibility
 
 
 @dataclass(frozen=True)
@@ -72,7 +72,6 @@ def _spans(mask: NDArray[np.bool_]) -> list[list[int]]:
 
 HOLD_BLEND = 0.15
 HAND_DOUBT = 1.3  # a standing object follows the touching hand at this share of the cost
-VIOLATION_SLACK = 0.15  # a violation under this is a near pose's blur at the silhouette
 MIN_CHECKED = 40  # the free-space test rejects a pose only on this many checked points
 FUSE_POINTS = 150  # a carried object's fit on n points counts n / (n + this) against the hand's
 BELOW_TABLE_M = 0.005  # a pose sinking deeper into the table is not a pose

@@ -20,6 +20,7 @@ from numpy.typing import NDArray
 from perception.geometry.icp import ObjectModel
 
 MARGIN_M = 0.012  # stereo noise at 0.7 m is about 3 mm; edges blur over a few pixels
+VIOLATION_SLACK = 0.15  # a violation under this is a near pose's blur at the silhouette
 
 
 @dataclass(frozen=True)

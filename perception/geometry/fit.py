@@ -9,13 +9,18 @@ coarse distance, where every hypothesis scores about 1), and the best is refined
 
 If that refined pose is upright (tilt under ``REST_TILT_RAD``) with its lowest point within
 ``geometry.rest_tolerance_m`` of the table, the object is standing on the table, and the
-final refinement keeps it there (``resting``: yaw and horizontal translation only). Stereo
+final refinement keeps it there (``resting``: yaw and horizontal translation only). Up to
+``MAYBE_REST_M`` above the table it is standing too unless the free fit explains the points
+clearly better (``FREE_MARGIN``): the reference frame shows objects at rest, and a plain cup's
+biased depth lifted its free fit 13 mm (a yellow scan, whose rim SGBM fills in). Stereo
 depth on a weakly textured object is biased (SGBM interpolates across the plain inside of a
 cup, which reads centimetres nearer the camera), and a free fit follows that bias off the
 table; contact with the table is a constraint the depth cannot override.
 """
 
 from __future__ import annotations
+
+from collections.abc import Callable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -28,6 +33,8 @@ from perception.geometry.icp import IcpResult, ObjectModel, icp, truncated_cost
 MIN_POINTS = 30
 REST_TILT_RAD = np.deg2rad(10.0)
 _COARSE_ITERATIONS = 6
+MAYBE_REST_M = 0.04  # a first fit up to this far above the table may be standing on it ...
+FREE_MARGIN = 0.7  # ... unless the free fit's cost is under this share of the standing one
 
 
 def _upright(yaw: float, xy: NDArray[np.float64], z_m: float) -> NDArray[np.float64]:
@@ -57,8 +64,13 @@ def fit_on_table(
     config: GeometryConfig,
     name: str,
     centre_xy: NDArray[np.float64] | None = None,
+    penalty: Callable[[NDArray[np.float64]], float] | None = None,
 ) -> IcpResult:
-    """``T_world_object`` of ``model`` best explaining ``observed_world`` (N, 3)."""
+    """``T_world_object`` of ``model`` best explaining ``observed_world`` (N, 3).
+
+    ``penalty(T)`` is added to a pose's cost when the standing and the free fit compete:
+    the free-space test of ``perception.visibility``, which a fit lifted by biased depth
+    fails (the camera sees the table through where it puts the object's bottom)."""
     if len(observed_world) < MIN_POINTS:
         raise GeometryError(
             f"{name}: {len(observed_world)} depth points in its mask, at least {MIN_POINTS} "
@@ -85,10 +97,10 @@ def fit_on_table(
         config.icp_iterations,
         config.max_correspondence_m,
     )
-    rest = resting_pose(model, refined.T_world_object, config.rest_tolerance_m)
+    rest = resting_pose(model, refined.T_world_object, max(config.rest_tolerance_m, MAYBE_REST_M))
     if rest is None:
         return refined
-    return icp(
+    standing = icp(
         model,
         observed_world,
         rest,
@@ -96,3 +108,12 @@ def fit_on_table(
         config.max_correspondence_m,
         dofs="resting",
     )
+    if resting_pose(model, refined.T_world_object, config.rest_tolerance_m) is not None:
+        return standing
+    c = config.max_correspondence_m
+    extra = penalty if penalty is not None else (lambda T: 0.0)
+    free = truncated_cost(model, observed_world, refined.T_world_object, c)
+    stand = FREE_MARGIN * truncated_cost(model, observed_world, standing.T_world_object, c)
+    if free + extra(refined.T_world_object) < stand + extra(standing.T_world_object):
+        return refined  # it explains the points clearly better: held up, not standing
+    return standing
