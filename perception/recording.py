@@ -7,7 +7,9 @@ and the same image size. Frames come out as HxWx3 uint8 RGB.
 from __future__ import annotations
 
 import glob
-from collections.abc import Iterator
+from collections import deque
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -42,6 +44,21 @@ def read_image(path: Path) -> NDArray[np.uint8]:
     return np.ascontiguousarray(bgr[:, :, ::-1])
 
 
+PREFETCH = 8  # images decoded ahead (OpenCV decodes with the GIL released)
+
+
+def prefetched[T](read: Callable[[Path], T], paths: Sequence[Path]) -> Iterator[T]:
+    """``read(p)`` of each path in order, decoded by two threads at most ``PREFETCH`` ahead."""
+    with ThreadPoolExecutor(2) as pool:
+        pending: deque[Future[T]] = deque()
+        for p in paths:
+            pending.append(pool.submit(read, p))
+            if len(pending) >= PREFETCH:
+                yield pending.popleft().result()
+        while pending:
+            yield pending.popleft().result()
+
+
 @dataclass(frozen=True)
 class View:
     """One camera's frames: a video file or a list of image files."""
@@ -55,8 +72,7 @@ class View:
 
     def frames(self) -> Iterator[NDArray[np.uint8]]:
         if self.video is None:
-            for p in self.images:
-                yield read_image(p)
+            yield from prefetched(read_image, self.images)
             return
         cap = cv2.VideoCapture(str(self.video))
         try:

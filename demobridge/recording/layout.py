@@ -108,7 +108,7 @@ def object_paths(case, mesh_dir: Path, cup_mesh: str, seed: int) -> ObjectPaths:
     rng = np.random.default_rng((seed, 11))
     demo = case.clean
     n = demo.num_frames
-    paths = ObjectPaths(mesh_dir, cup_mesh)
+    paths = ObjectPaths(mesh_dir.resolve(), cup_mesh)
     tracks = {
         name: np.stack([Pose.from_array(p).as_matrix() for p in poses])
         for name, poses in demo.object_poses.items()

@@ -167,3 +167,27 @@ def test_a_hold_hidden_longer_than_bridge_s_goes_invalid_with_a_note() -> None:
     assert track.valid[31:].all()  # found again once it is seen
     (note,) = _notes({"cup": track}, 30.0, 0.2)
     assert "cup" in note and "20-29" in note and "bridge_s" in note
+
+
+def test_the_first_fit_stands_on_the_table_when_biased_depth_lifts_it_far() -> None:
+    from perception.config import GeometryConfig
+    from perception.geometry.fit import fit_on_table
+    from perception.visibility import VIOLATION_SLACK
+
+    mesh = _cup()
+    model = ObjectModel.from_mesh(mesh, 3000)
+    truth = _pose((0.0, 0.0, 0.0), yaw=0.8)
+    depth = _render([(mesh, truth)])
+    pts = _points(depth)
+    cup = pts[(np.linalg.norm(pts[:, :2], axis=1) < 0.08) & (pts[:, 2] > 0.004)]
+    cup[:, 2] += 0.025  # a plain scan's depth read nearer the camera: the cup seems 2.5 cm up
+    view = FrameView(depth.astype(np.float32), K, T_CAM_WORLD)
+
+    def penalty(T: np.ndarray) -> float:
+        return max(0.0, visibility(model, T, view).violation - VIOLATION_SLACK)
+
+    fit = fit_on_table(model, cup, GeometryConfig(), "cup", penalty=penalty)
+    assert abs(fit.T_world_object[2, 3]) < 1e-6  # standing on the table
+    assert np.linalg.norm(fit.T_world_object[:2, 3]) < 0.006
+    free = fit_on_table(model, cup, GeometryConfig(), "cup")  # without the free-space test
+    assert free.T_world_object[2, 3] > 0.015

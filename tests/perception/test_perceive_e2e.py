@@ -15,12 +15,13 @@ import pytest
 
 
 @pytest.mark.slow
-def test_a_hand_covered_lift_and_place_perceives_and_retargets(
-    shared_data: Path, tmp_path: Path
-) -> None:
+@pytest.mark.xdist_group("hand_recording")
+def test_a_hand_covered_lift_and_place_perceives_and_retargets(hand_recording: Path) -> None:
+    from recording_support import MOTION, SEED, SHARED_DATA
+
     from demobridge.perceive_bench import run_motion
 
-    result = run_motion(shared_data, tmp_path, "lift_place", seed=3)
+    result = run_motion(SHARED_DATA, hand_recording, MOTION, seed=SEED)
     assert result["table_height_error_mm"] < 5.0
     mug = result["objects"]["mug"]
     assert mug["frames_near_hand"] > 60 and mug["hand_cover_median"] > 0.3, mug

@@ -9,20 +9,21 @@ import pytest
 
 from demobridge.cli import main
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("hand_recording")]
 
 
 def test_rgbd_perceive_tracks_the_mug_within_a_centimetre(
-    shared_data: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    hand_recording: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    from demobridge.recording import render_recording
+    from demobridge.recording.render import read_truth
     from demobridge.recording.score import add_mm
     from demobridge_env.demo_io import load_demo
     from demobridge_env.pose import Pose
     from demobridge_env.scene.meshes import load_mesh
 
-    rec, out = tmp_path / "rec", tmp_path / "perceived"
-    truth = render_recording(rec, shared_data, "lift_place", 0)  # about 2.5 minutes
+    (rec,) = hand_recording.glob("*/recording")
+    out = tmp_path / "perceived"
+    truth = read_truth(rec)
     objects = [f"{n}={v},{c}" for n, (v, c) in truth.meshes.items()]
     code = main(
         ["perceive", "--rgb", str(rec / "left"), "--depth", str(rec / "depth"),
