@@ -38,6 +38,26 @@ class SceneParts:
     table_size_xy_m: tuple[float, float]
     objects: tuple[ObjectSpec, ...]
     robot_base: Pose | None
+    table_center_xy_m: tuple[float, float] = (0.0, 0.0)
+
+
+TABLE_MARGIN_M = 0.15
+
+
+def table_extent(
+    size_xy_m: tuple[float, float], positions: NDArray[np.float64]
+) -> tuple[tuple[float, float], tuple[float, float]]:
+    """(size, centre) of a table of at least ``size_xy_m`` about the origin that also holds
+    every object position ``(N, 3)`` with ``TABLE_MARGIN_M`` to spare: an object seen near the
+    camera would otherwise stand past the table's edge in the scene and fall."""
+    half = np.asarray(size_xy_m, np.float64) / 2
+    lo, hi = -half, half.copy()
+    xy = positions[np.isfinite(positions).all(axis=1), :2]
+    if len(xy):
+        lo = np.minimum(lo, xy.min(axis=0) - TABLE_MARGIN_M)
+        hi = np.maximum(hi, xy.max(axis=0) + TABLE_MARGIN_M)
+    size, centre = hi - lo, (hi + lo) / 2
+    return (float(size[0]), float(size[1])), (float(centre[0]), float(centre[1]))
 
 
 def stereo_camera(T_world_cam: Pose, geometry: RectifiedGeometry) -> CameraSpec:
@@ -71,7 +91,9 @@ def write_scene(parts: SceneParts, camera: CameraSpec, path: Path) -> SceneSpec:
     robot = RobotSpec(parts.robot_base) if parts.robot_base is not None else RobotSpec()
     spec = SceneSpec(
         name=parts.name,
-        table=TableSpec(size_xy_m=parts.table_size_xy_m, height_m=0.0, center_xy_m=(0.0, 0.0)),
+        table=TableSpec(
+            size_xy_m=parts.table_size_xy_m, height_m=0.0, center_xy_m=parts.table_center_xy_m
+        ),
         robot=robot,
         objects=parts.objects,
         cameras=(camera,),

@@ -33,7 +33,7 @@ from perception.errors import PromptError
 from perception.geometry.library import load_library_mesh, mass_from_volume
 from perception.masks import Prompt, check_prompts
 from perception.objects_stage import FrameSource, track_all
-from perception.outputs import SceneParts, build_demo, write_scene
+from perception.outputs import SceneParts, build_demo, table_extent, write_scene
 from perception.overlay import draw_frame, write_video
 from perception.sensors import open_sensor, source_name
 from perception.tracking import ObjectTrack
@@ -153,11 +153,14 @@ def perceive(request: PerceiveRequest, progress: Progress = _no_progress) -> dic
     with run.stage("outputs"):
         objects = _object_specs(request, models, tracks, first)
         camera = sensor.camera(T_world_cam)
+        seen = np.vstack([t.T_world_object[t.valid, :3, 3] for t in tracks.values()])
+        size, centre = table_extent(cfg.table.size_xy_m, seen)
         parts = SceneParts(
             name=f"perceived_{Path(source_name(request)).stem}"[:60].replace(" ", "_"),
-            table_size_xy_m=cfg.table.size_xy_m,
+            table_size_xy_m=size,
             objects=objects,
             robot_base=request.robot_base,
+            table_center_xy_m=centre,
         )
         request.out.mkdir(parents=True, exist_ok=True)
         demo = build_demo(

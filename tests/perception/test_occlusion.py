@@ -2,6 +2,7 @@
 and bridging, on synthetic depth rendered by splatting surface samples into a z-buffer."""
 
 import numpy as np
+import pytest
 import trimesh
 from scipy.spatial.transform import Rotation
 
@@ -191,3 +192,14 @@ def test_the_first_fit_stands_on_the_table_when_biased_depth_lifts_it_far() -> N
     assert np.linalg.norm(fit.T_world_object[:2, 3]) < 0.006
     free = fit_on_table(model, cup, GeometryConfig(), "cup")  # without the free-space test
     assert free.T_world_object[2, 3] > 0.015
+
+
+def test_the_scene_table_holds_every_tracked_object_with_a_margin() -> None:
+    from perception.outputs import TABLE_MARGIN_M, table_extent
+
+    size, centre = table_extent((1.2, 0.8), np.array([[0.1, 0.2, 0.0], [0.0, -0.43, 0.04]]))
+    low_y = centre[1] - size[1] / 2
+    assert low_y == pytest.approx(-0.43 - TABLE_MARGIN_M)  # the near cup stays on the table
+    assert centre[1] + size[1] / 2 == pytest.approx(0.4)  # the far edge is where it was
+    assert size[0] == pytest.approx(1.2) and centre[0] == pytest.approx(0.0)
+    assert table_extent((1.2, 0.8), np.full((2, 3), np.nan)) == ((1.2, 0.8), (0.0, 0.0))
