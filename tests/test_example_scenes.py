@@ -33,10 +33,23 @@ def test_the_examples_cover_the_tasks_a_mesh_and_a_scene_without_a_robot() -> No
     assert all(scene_places_robot(SCENES / f"{task}.yaml") for task in TASKS)
 
 
+def _rounded(value: Any) -> Any:
+    """``value`` with every float rounded to 12 decimals: a quaternion computed anew may
+    differ from the shipped file's in its last bit (numpy's build, the CPU's vector unit)."""
+    if isinstance(value, float):
+        return round(value, 12)
+    if isinstance(value, dict):
+        return {k: _rounded(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_rounded(v) for v in value]
+    return value
+
+
 @pytest.mark.parametrize("task", sorted(TASKS))
 def test_task_example_is_the_tasks_own_scene(task: str) -> None:
     shipped = scene_to_dict(load_scene(SCENES / f"{task}.yaml"), base_dir=SCENES)
-    assert shipped == scene_to_dict(TASKS[task]().scene(), base_dir=SCENES)
+    own = scene_to_dict(TASKS[task]().scene(), base_dir=SCENES)
+    assert _rounded(shipped) == _rounded(own)
 
 
 @pytest.mark.parametrize("path", EXAMPLES, ids=[p.stem for p in EXAMPLES])
