@@ -12,11 +12,8 @@ half-written result. The frames are held in memory (about 1.8 MB per 640x480 ste
 
 from __future__ import annotations
 
-import time
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Iterator
 from concurrent.futures import ThreadPoolExecutor
-from contextlib import contextmanager
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -28,54 +25,17 @@ from demobridge_env.pose import Pose
 from demobridge_env.scene.spec import ObjectSpec, PartSpec
 from perception import stages
 from perception.cache import StageCache, make_key
-from perception.config import PerceptionConfig
 from perception.errors import PromptError
 from perception.geometry.library import load_library_mesh, mass_from_volume
-from perception.masks import Prompt, check_prompts
+from perception.masks import check_prompts
 from perception.objects_stage import FrameSource, track_all
 from perception.outputs import SceneParts, build_demo, table_extent, write_scene
 from perception.overlay import draw_frame, write_video
+from perception.request import PerceiveRequest, Progress, Run
 from perception.sensors import open_sensor, source_name
 from perception.tracking import ObjectTrack
 
-Progress = Callable[[str, int], Callable[[], None]]  # (stage, total) -> tick
 QA_FORMAT_VERSION = 1
-
-
-@dataclass(frozen=True, kw_only=True)
-class PerceiveRequest:
-    """One recording, either stereo (``left``, ``right``, ``calibration``) or RGB-D (``rgb``,
-    ``depth``, ``intrinsics``: ``perception.rgbd``)."""
-
-    prompts: tuple[Prompt, ...]
-    out: Path
-    left: str | None = None
-    right: str | None = None
-    calibration: Path | None = None
-    rgb: str | None = None
-    depth: str | None = None
-    intrinsics: Path | None = None
-    reference_frame: int = 0
-    meshes: Mapping[str, tuple[Path, Path | None]] = field(default_factory=dict)  # visual, coll.
-    robot_base: Pose | None = None
-    config: PerceptionConfig = field(default_factory=PerceptionConfig)
-    fps: float = 30.0
-    use_cache: bool = True
-    overlay: bool = True
-
-
-@dataclass
-class _Run:
-    request: PerceiveRequest
-    cache: StageCache
-    progress: Progress
-    times: dict[str, float] = field(default_factory=dict)
-
-    @contextmanager
-    def stage(self, name: str) -> Iterator[None]:
-        start = time.perf_counter()
-        yield
-        self.times[name] = round(time.perf_counter() - start, 3)
 
 
 def _no_progress(stage: str, total: int) -> Callable[[], None]:
@@ -111,7 +71,7 @@ def perceive(request: PerceiveRequest, progress: Progress = _no_progress) -> dic
         name: load_library_mesh(path, name, cfg.geometry.max_mesh_extent_m)
         for name, (path, _) in request.meshes.items()
     }
-    run = _Run(request, StageCache(request.out / "cache", request.use_cache), progress)
+    run = Run(request, StageCache(request.out / "cache", request.use_cache), progress)
     K, ref = sensor.K, request.reference_frame
     base_key = sensor.base_key(request.fps)
 

@@ -29,7 +29,7 @@ from perception.recording import StereoRecording, open_recording
 from perception.rgbd import RGBDRecording, open_rgbd
 
 if TYPE_CHECKING:
-    from perception.pipeline import PerceiveRequest, _Run
+    from perception.request import PerceiveRequest, Run
 
 Frames = list[NDArray[np.uint8]]
 STEREO_FLAGS = ("--left", "--right", "--calib")
@@ -58,7 +58,7 @@ class StereoSensor:
         inputs += [p for p in (rec.left.video, rec.right.video) if p is not None]
         return make_key(file_identity([*inputs, self.calibration]), fps)
 
-    def read(self, run: _Run) -> tuple[Frames, Frames | None]:
+    def read(self, run: Run) -> tuple[Frames, Frames | None]:
         tick = run.progress("rectify", self.recording.num_frames)
         left, right = [], []
         for a, b in self.recording.pairs():
@@ -68,7 +68,7 @@ class StereoSensor:
             tick()
         return left, right
 
-    def depth(self, run: _Run, key: str, left: Frames, right: Frames | None) -> NDArray[np.float16]:
+    def depth(self, run: Run, key: str, left: Frames, right: Frames | None) -> NDArray[np.float16]:
         geo = self.rectifier.geometry
         assert right is not None
         return stages.depth_stage(run, key, left, right, geo.focal_px, geo.baseline_m)
@@ -96,7 +96,7 @@ class RGBDSensor:
         files = file_identity([*self.recording.files(), self.intrinsics_file])
         return make_key("rgbd", files, fps)
 
-    def read(self, run: _Run) -> tuple[Frames, Frames | None]:
+    def read(self, run: Run) -> tuple[Frames, Frames | None]:
         tick = run.progress("read", self.recording.num_frames)
         left = []
         for frame in self.recording.colour_frames():
@@ -104,7 +104,7 @@ class RGBDSensor:
             tick()
         return left, None
 
-    def depth(self, run: _Run, key: str, left: Frames, right: Frames | None) -> NDArray[np.float16]:
+    def depth(self, run: Run, key: str, left: Frames, right: Frames | None) -> NDArray[np.float16]:
         return stages.rgbd_depth_stage(run, key, self.recording)
 
     def camera(self, T_world_cam: Pose) -> CameraSpec:

@@ -24,14 +24,14 @@ from perception.visibility import VIOLATION_SLACK, FrameView, visibility
 
 if TYPE_CHECKING:
     from perception.hands.tracker import Detections
-    from perception.pipeline import _Run
+    from perception.request import Run
     from perception.rgbd import RGBDRecording
 
 Model = tuple[ObjectModel, trimesh.Trimesh, Path | None]  # model, mesh, written mesh file
 
 
 def depth_stage(
-    run: _Run,
+    run: Run,
     key: str,
     left: Sequence[NDArray[np.uint8]],
     right: Sequence[NDArray[np.uint8]],
@@ -56,7 +56,7 @@ def depth_stage(
     return out
 
 
-def rgbd_depth_stage(run: _Run, key: str, recording: RGBDRecording) -> NDArray[np.float16]:
+def rgbd_depth_stage(run: Run, key: str, recording: RGBDRecording) -> NDArray[np.float16]:
     """The RGB-D depth stream as depth (T, H, W) m, float16, NaN where unknown."""
     cfg = run.request.config.depth
     if run.cache.hit("depth", key) is not None:
@@ -75,7 +75,7 @@ def rgbd_depth_stage(run: _Run, key: str, recording: RGBDRecording) -> NDArray[n
 
 
 def table_stage(
-    run: _Run, key: str, depth: NDArray[np.float16], K: NDArray[np.float64]
+    run: Run, key: str, depth: NDArray[np.float16], K: NDArray[np.float64]
 ) -> tuple[Pose, float, float]:
     """``T_world_cam``, the camera's height above the table (m) and the plane's inlier share."""
     hit = run.cache.hit("table", key)
@@ -104,7 +104,7 @@ def _above_table_image(
 
 
 def masks_stage(
-    run: _Run,
+    run: Run,
     key: str,
     image: NDArray[np.uint8],
     depth: NDArray[np.float16],
@@ -127,7 +127,7 @@ def masks_stage(
 
 
 def start_hand_detection(
-    run: _Run,
+    run: Run,
     key: str,
     left: Sequence[NDArray[np.uint8]],
     right: Sequence[NDArray[np.uint8]] | None,
@@ -144,7 +144,7 @@ def start_hand_detection(
 
 
 def hands_stage(
-    run: _Run,
+    run: Run,
     key: str,
     left: Sequence[NDArray[np.uint8]],
     right: Sequence[NDArray[np.uint8]] | None,
@@ -188,7 +188,7 @@ def hands_stage(
 
 
 def geometry_stage(
-    run: _Run,
+    run: Run,
     key: str,
     meshes: dict[str, trimesh.Trimesh],
     masks: dict[str, NDArray[np.bool_]],

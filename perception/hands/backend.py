@@ -16,32 +16,21 @@ triangulation as MediaPipe's.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable, Mapping
-from typing import Any, Literal, Protocol
-
-import numpy as np
-from numpy.typing import NDArray
+from collections.abc import Callable, Mapping
+from typing import Any
 
 from perception.hands.errors import HandTrackingError
+from perception.hands.interface import NUM_LANDMARKS, HandBackend, View, check_options
 
-View = Literal["left", "right"]
-NUM_LANDMARKS = 21
-
-
-class HandBackend(Protocol):
-    """Finds one hand in each frame of a view."""
-
-    def detect(
-        self, frames: Iterable[NDArray[np.uint8]], view: View
-    ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
-        """Landmarks ``(T, 21, 2)`` px (NaN where not found) and ``(T,)`` found, for the
-        ``(H, W, 3)`` uint8 RGB ``frames`` of ``view``. Tracking state starts fresh."""
-        ...
-
-    def close(self) -> None:
-        """Release what the backend holds (worker processes, GPU memory)."""
-        ...
-
+__all__ = [
+    "BACKENDS",
+    "NUM_LANDMARKS",
+    "HandBackend",
+    "View",
+    "check_options",
+    "make_backend",
+    "register_backend",
+]
 
 BackendFactory = Callable[[Mapping[str, Any]], HandBackend]
 
@@ -74,14 +63,3 @@ def make_backend(name: str, options: Mapping[str, Any]) -> HandBackend:
             f"unknown hand backend {name!r}; valid: {', '.join(sorted(BACKENDS))}"
         )
     return BACKENDS[name](options)
-
-
-def check_options(backend: str, options: Mapping[str, Any], valid: Iterable[str]) -> None:
-    """Raise listing every unknown key of ``options`` and the valid ones."""
-    allowed = set(valid)
-    unknown = sorted(str(k) for k in options if k not in allowed)
-    if unknown:
-        raise HandTrackingError(
-            f"unknown {backend} hand option(s) {', '.join(unknown)}; "
-            f"valid: {', '.join(sorted(allowed))}"
-        )

@@ -16,9 +16,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from perception.hands.backend import NUM_LANDMARKS, View, check_options
 from perception.hands.client import HandWorker
 from perception.hands.errors import HandTrackingError
+from perception.hands.interface import NUM_LANDMARKS, View, check_options
 
 HANDS_VENV = ".venv-hands"
 PYTHON_ENV_VAR = "DEMOBRIDGE_HANDS_PYTHON"

@@ -17,8 +17,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from perception.hands.backend import NUM_LANDMARKS, View, check_options
 from perception.hands.errors import HandTrackingError
+from perception.hands.interface import NUM_LANDMARKS, View, check_options
 
 KEYS = ("left", "right", "left_valid", "right_valid")
 
