@@ -133,6 +133,8 @@ def _cmd_perceive(args: argparse.Namespace) -> int:
             f"depth density {100 * report['depth_density']:.0f}%, hand detected {hand}; "
             f"{objs}; {sum(report['times_s'].values()):.1f} s"
         )
+        for note in report.get("notes", []):
+            print(f"note: {note}")
         print(f"wrote {args.out}/scene.yaml, demo.npz, perception.json, overlay.mp4")
     return 0
 
