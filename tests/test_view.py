@@ -5,6 +5,7 @@ from __future__ import annotations
 import warnings
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from demobridge.cli import main
@@ -29,9 +30,12 @@ def test_view_records_demo_events_plans_rollout_and_images(tmp_path, capsys):
         warnings.simplefilter("ignore", DeprecationWarning)
         recording = rerun_recording.load_recording(str(run / "run.rrd"))
     paths = set(recording.schema().entity_paths())
-    expected = {
+    with np.load(run / "trajectory.npz") as traj:  # attempts that planned (not every one does)
+        planned = {int(k.split("/")[1]) for k in traj.files if k.startswith("attempt/")}
+    assert planned
+    expected = {f"/world/plans/attempt_{n}" for n in planned} | {
         "/world/bodies/link7", "/world/bodies/hand", "/world/bodies/mug", "/world/bodies/plate",
-        "/world/tcp", "/world/tcp/executed", "/world/plans/attempt_1", "/demo/hand",
+        "/world/tcp", "/world/tcp/executed", "/demo/hand",
         "/demo/hand/bones", "/demo/objects/mug", "/demo/objects/mug/track", "/events",
         "/attempts", "/camera/front",
     }  # fmt: skip
