@@ -126,7 +126,7 @@ class _Frame:
         return np.asarray(self.hand_T @ state.T_hand_object)
 
 
-def _bridge(frame: _Frame, state: _State, by_hand: NDArray | None, held: bool) -> NDArray | None:
+def _bridge(frame: _Frame, state: _State, by_hand: NDArray | None) -> NDArray | None:
     """The pose of a frame no fit explains: where the hand carries it, or (standing on the
     table) where it stood, whichever the camera's view contradicts less; None when the view
     rules both out, or when nothing suggests either."""
@@ -240,7 +240,7 @@ def track_object(
                 fitness[i], residual[i] = result.fitness, result.residual_m
             elif (
                 state.misses == 0
-                and (bridge := _bridge(frame, state, by_hand, held)) is not None
+                and (bridge := _bridge(frame, state, by_hand)) is not None
                 and (state.bridged < max_bridge or (bridge is state.last and not held))
             ):  # the hand carries it for at most bridge_s; untouched, it stands where it stood
                 state.velocity = bridge[:3, 3] - state.last[:3, 3]
