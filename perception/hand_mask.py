@@ -15,26 +15,8 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-BONES = (
-    (0, 1),
-    (1, 2),
-    (2, 3),
-    (3, 4),
-    (0, 5),
-    (5, 6),
-    (6, 7),
-    (7, 8),
-    (9, 10),
-    (10, 11),
-    (11, 12),
-    (13, 14),
-    (14, 15),
-    (15, 16),
-    (0, 17),
-    (17, 18),
-    (18, 19),
-    (19, 20),
-)
+from perception.hands.interface import BONES
+
 PALM = (0, 1, 2, 5, 9, 13, 17)
 KNUCKLE_SPAN_M = 0.07
 FINGER_RADIUS_M = 0.0115  # a finger's half width, with the silhouette's blur and a margin

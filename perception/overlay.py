@@ -14,28 +14,8 @@ import imageio.v2 as imageio
 import numpy as np
 from numpy.typing import NDArray
 
-_BONES = (
-    (0, 1),
-    (1, 2),
-    (2, 3),
-    (3, 4),
-    (0, 5),
-    (5, 6),
-    (6, 7),
-    (7, 8),
-    (0, 9),
-    (9, 10),
-    (10, 11),
-    (11, 12),
-    (0, 13),
-    (13, 14),
-    (14, 15),
-    (15, 16),
-    (0, 17),
-    (17, 18),
-    (18, 19),
-    (19, 20),
-)
+from perception.hands.interface import BONES
+
 _COLOURS = ((255, 180, 0), (0, 200, 255), (200, 0, 255), (120, 255, 60))
 
 
@@ -69,7 +49,7 @@ def draw_frame(
             cv2.line(out, tuple(map(int, a[0])), tuple(map(int, a[j + 1])), c, 2)
     if landmarks is not None and np.isfinite(landmarks).all():
         pts = np.round(landmarks).astype(np.int32)
-        for i, j in _BONES:
+        for i, j in BONES:
             cv2.line(out, tuple(map(int, pts[i])), tuple(map(int, pts[j])), (255, 255, 255), 1)
         for p in pts:
             cv2.circle(out, (int(p[0]), int(p[1])), 3, (255, 60, 60), -1)

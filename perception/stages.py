@@ -49,11 +49,15 @@ def depth_stage(
         disp = backend.disparity(a, b)
         out[i] = depth_from_disparity(disp, focal_px, baseline_m, cfg.min_depth_m, cfg.max_depth_m)
         tick()
+    return _store_depth(run, key, out)
+
+
+def _store_depth(run: Run, key: str, depth: NDArray[np.float16]) -> NDArray[np.float16]:
     path = run.cache.path("depth", "npy")
     path.parent.mkdir(parents=True, exist_ok=True)
-    np.save(path, out)
+    np.save(path, depth)
     run.cache.store("depth", key, {}, ["npy"])
-    return out
+    return depth
 
 
 def rgbd_depth_stage(run: Run, key: str, recording: RGBDRecording) -> NDArray[np.float16]:
@@ -67,11 +71,7 @@ def rgbd_depth_stage(run: Run, key: str, recording: RGBDRecording) -> NDArray[np
     for i, frame in enumerate(recording.depth_frames(cfg.min_depth_m, cfg.max_depth_m)):
         out[i] = frame
         tick()
-    path = run.cache.path("depth", "npy")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    np.save(path, out)
-    run.cache.store("depth", key, {}, ["npy"])
-    return out
+    return _store_depth(run, key, out)
 
 
 def table_stage(

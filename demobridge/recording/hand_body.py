@@ -25,26 +25,11 @@ from numpy.typing import NDArray
 
 from demobridge_env.demo_import import estimate_wrist_pose
 from demobridge_env.pose import Pose
+from perception.hands.interface import BONES
 
 HAND_GROUP = 3
 # The 15 finger bones (parent, child) of the MediaPipe skeleton; the palm covers the rest.
-FINGER_BONES = (
-    (1, 2),
-    (2, 3),
-    (3, 4),
-    (5, 6),
-    (6, 7),
-    (7, 8),
-    (9, 10),
-    (10, 11),
-    (11, 12),
-    (13, 14),
-    (14, 15),
-    (15, 16),
-    (17, 18),
-    (18, 19),
-    (19, 20),
-)
+FINGER_BONES = tuple(b for b in BONES if b[0] != 0)
 # Radius (m) at each finger bone's base; the tips taper to 85% of it.
 _BASE_RADIUS_M = {1: 0.0125, 5: 0.0100, 9: 0.0102, 13: 0.0096, 17: 0.0086}
 _PALM_KP = (0, 1, 5, 9, 13, 17)

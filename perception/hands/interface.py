@@ -14,6 +14,10 @@ from perception.hands.errors import HandTrackingError
 
 View = Literal["left", "right"]
 NUM_LANDMARKS = 21
+# MediaPipe's kinematic tree: the parent of every joint but the wrist (joint 0) ...
+PARENTS = np.array([0, 0, 1, 2, 3, 0, 5, 6, 7, 0, 9, 10, 11, 0, 13, 14, 15, 0, 17, 18, 19])
+# ... and its 20 bones as (parent, child), in child order.
+BONES: tuple[tuple[int, int], ...] = tuple((int(PARENTS[c]), c) for c in range(1, NUM_LANDMARKS))
 
 
 class HandBackend(Protocol):

@@ -27,9 +27,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from perception.hands.depth_lookup import depth_at_pixels
+from perception.hands.interface import PARENTS
 from perception.hands.triangulation import RectifiedPair
 
-PARENTS = np.array([0, 0, 1, 2, 3, 0, 5, 6, 7, 0, 9, 10, 11, 0, 13, 14, 15, 0, 17, 18, 19])
 # The radius of the finger (or palm) around each joint: the skin is this much nearer.
 JOINT_RADIUS_M = np.array(
     [

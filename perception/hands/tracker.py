@@ -27,13 +27,12 @@ from numpy.typing import ArrayLike, NDArray
 from perception.hands.backend import NUM_LANDMARKS, HandBackend, View, make_backend
 from perception.hands.depth_lookup import check_depth, lift_left, lift_right
 from perception.hands.errors import HandTrackingError, NoHandError
+from perception.hands.interface import PARENTS
 from perception.hands.refine import JOINT_RADIUS_M, refine_hand
 from perception.hands.triangulation import RectifiedPair, lift_stereo
 
 Detections = tuple[dict[str, NDArray[np.float64]], dict[str, NDArray[np.bool_]], tuple[int, int]]
 DepthAt = Callable[[int], NDArray[np.float64]]
-# MediaPipe's kinematic tree: the parent of every joint but the wrist (joint 0).
-PARENTS = np.array([0, 0, 1, 2, 3, 0, 5, 6, 7, 0, 9, 10, 11, 0, 13, 14, 15, 0, 17, 18, 19])
 
 
 @dataclass(frozen=True)

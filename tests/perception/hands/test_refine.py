@@ -4,7 +4,8 @@ synthetic hand moving at human speed with stereo-like noise along the view ray."
 import numpy as np
 
 from demobridge_env.pose import Pose
-from perception.hands.refine import JOINT_RADIUS_M, PARENTS, refine_hand
+from perception.hands.interface import PARENTS
+from perception.hands.refine import JOINT_RADIUS_M, refine_hand
 from perception.hands.triangulation import RectifiedPair
 from tasks.synthetic.hand import HandModel
 
