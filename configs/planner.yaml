@@ -1,4 +1,4 @@
-# MotionPlanner configuration (retarget.config.PlannerConfig). Lengths in metres, times in seconds.
+# MotionPlanner configuration (retarget.planner.config.PlannerConfig). Lengths in metres, times in seconds.
 format_version: 1
 knots: 64                 # T, knots of the optimised joint trajectory
 taper_knots: 12           # tau, final knots over which the grasp object's clearance tapers

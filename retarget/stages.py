@@ -18,8 +18,8 @@ import trimesh
 from demobridge_env.env import DemoBridgeEnv
 from demobridge_env.pose import Pose
 from retarget.coordinator.report import STAGES
+from retarget.planner import object_hull
 from retarget.rollout import Rollout
-from retarget.scene_world import object_hull
 
 CLOSED = 0.5  # gripper commands above this close the gripper
 

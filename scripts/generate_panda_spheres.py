@@ -37,7 +37,7 @@ from scipy.spatial import cKDTree
 
 from demobridge_env.robot.panda import SPHERE_BODY_NAMES, SPHERES_FORMAT_VERSION
 from demobridge_env.robot.panda_constants import SPHERES_YAML
-from retarget.audit import FRANKA_MESH_FILES
+from retarget.planner import FRANKA_MESH_FILES
 
 DEFAULT_MESHES = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "panda_collision"
 INFLATE_M = 0.0015

@@ -4,7 +4,6 @@ and the plain-language description of what a demonstration did."""
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import TYPE_CHECKING
 
 import numpy as np
 import trimesh
@@ -14,9 +13,7 @@ from demobridge_env.errors import MeshLoadError
 from demobridge_env.pose import Pose
 from demobridge_env.scene.meshes import load_mesh
 from demobridge_env.scene.spec import ObjectSpec, PartSpec
-
-if TYPE_CHECKING:
-    from tasks.demo_goal import ObjectGoal
+from tasks.demo_goal_types import ObjectGoal
 
 SECTORS = 12  # angular sectors about the up axis
 SLABS = 6  # height slabs

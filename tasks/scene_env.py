@@ -21,7 +21,8 @@ from demobridge_env.errors import DemoBridgeError
 from demobridge_env.registration import make_scene_env
 from demobridge_env.scene.loader import load_scene
 from demobridge_env.scene.spec import SceneSpec
-from tasks.demo_goal import DemoGoal, DemoGoalTolerances
+from tasks.demo_goal import DemoGoal
+from tasks.demo_goal_types import DemoGoalTolerances
 
 
 def _tolerances(values: dict[str, float] | DemoGoalTolerances | None) -> DemoGoalTolerances:

@@ -29,9 +29,9 @@ from demobridge_env.demo import Demo
 from demobridge_env.env import DemoBridgeEnv
 from demobridge_env.errors import DemoBridgeError
 from demobridge_env.registration import make
-from retarget.config import PlannerConfig
 from retarget.coordinator.config import CoordinatorConfig
 from retarget.coordinator.coordinator import Coordinator, RetargetResult
+from retarget.planner import PlannerConfig
 from retarget.rollout import Rollout
 from tasks.registry import SCENE_ENV_ID
 

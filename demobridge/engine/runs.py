@@ -16,8 +16,8 @@ from demobridge.engine.jobs import Job
 from demobridge.store import RunRow, Store
 from demobridge_env.demo_io import load_demo
 from demobridge_env.errors import DemoBridgeError
-from retarget.config import PlannerConfig
 from retarget.coordinator.config import CoordinatorConfig
+from retarget.planner import PlannerConfig
 from tasks.registry import RETARGET_ENV_KWARGS, SCENE_ENV_ID
 
 

@@ -3,7 +3,8 @@
 :func:`create_app` builds it for one project folder. Pages are static HTML files
 (``demobridge/ui/static``) whose scripts call the JSON API; the read routes live in
 :mod:`demobridge.ui.routes_read`, the actions (each a worker job) in
-:mod:`demobridge.ui.routes_actions`. The app holds only the job table and the segmentation
+:mod:`demobridge.ui.routes_actions`, and what both share (the app's context, JSON in and out)
+in :mod:`demobridge.ui.web`. The app holds only the job table and the segmentation
 workers; every request opens the store read-only and reads what it shows from disk.
 
 Safety: state-changing requests need the ``X-DemoBridge`` header, which a page on another
@@ -14,12 +15,8 @@ name this machine (no DNS rebinding); bodies are capped.
 from __future__ import annotations
 
 import contextlib
-import json
-import math
 from collections.abc import AsyncIterator, Awaitable, Callable
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 from starlette.applications import Starlette
 from starlette.exceptions import HTTPException
@@ -32,10 +29,12 @@ from starlette.staticfiles import StaticFiles
 from starlette.types import ASGIApp, Receive, Scope, Send
 
 from demobridge.store import Store, StoreError
+from demobridge.ui import routes_actions, routes_read
 from demobridge.ui.jobs import JobRunner
 from demobridge.ui.paths import PathRefused
 from demobridge.ui.recordings import UploadTooLarge
 from demobridge.ui.segment import MaskWorkers, SegmentError
+from demobridge.ui.web import UIContext, reply
 from demobridge_env.errors import DemoBridgeError
 
 STATIC = Path(__file__).with_name("static")
@@ -50,60 +49,7 @@ PAGES = {
     "/prompt/{name}": "prompt.html",
 }
 ACTION_HEADER = "x-demobridge"
-MAX_JSON_BYTES = 1 << 20
 LOCAL_HOSTS = ["127.0.0.1", "localhost", "::1", "[::1]", "testserver"]
-
-
-@dataclass
-class UIContext:
-    root: Path  # the project folder
-    jobs: JobRunner
-    masks: MaskWorkers
-    max_upload_bytes: int
-
-    def store(self) -> Store:
-        from demobridge.ui.data import open_read
-
-        return open_read(self.root)
-
-
-def ctx(request: Request) -> UIContext:
-    context: UIContext = request.app.state.ctx
-    return context
-
-
-def clean(value: Any) -> Any:
-    """``value`` with NaN and infinities as None (JSON has neither)."""
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, dict):
-        return {str(k): clean(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [clean(v) for v in value]
-    return value
-
-
-def reply(content: Any, status_code: int = 200) -> JSONResponse:
-    return JSONResponse(clean(content), status_code=status_code)
-
-
-async def read_json(request: Request) -> dict[str, Any]:
-    size = 0
-    body = bytearray()
-    async for chunk in request.stream():
-        size += len(chunk)
-        if size > MAX_JSON_BYTES:
-            raise HTTPException(413, f"a JSON body is at most {MAX_JSON_BYTES} bytes")
-        body += chunk
-    if not body:
-        return {}
-    try:
-        data = json.loads(body)
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise HTTPException(400, f"the body is not JSON: {exc}") from None
-    if not isinstance(data, dict):
-        raise HTTPException(400, "the body must be a JSON object")
-    return data
 
 
 def page(name: str) -> Callable[[Request], Awaitable[Response]]:
@@ -163,8 +109,6 @@ def create_app(
     allowed_hosts: list[str] | None = None,
 ) -> Starlette:
     """The UI of the project store at ``root`` (opened once here to check it)."""
-    from demobridge.ui import routes_actions, routes_read
-
     root = Path(root).resolve()
     Store.open(root).close()  # refuses a non-store folder or a newer schema now, not per page
     context = UIContext(

@@ -21,7 +21,6 @@ from starlette.routing import BaseRoute, Route
 
 from demobridge.store import RunRow
 from demobridge.ui import actions
-from demobridge.ui.app import UIContext, ctx, read_json, reply
 from demobridge.ui.jobs import Job, Prepare, Step
 from demobridge.ui.paths import PathRefused, check_name
 from demobridge.ui.recordings import (
@@ -33,6 +32,7 @@ from demobridge.ui.recordings import (
     view_spec,
     write_upload,
 )
+from demobridge.ui.web import UIContext, ctx, read_json, reply
 from demobridge_env.paths import configs_dir
 
 

@@ -21,9 +21,9 @@ from starlette.routing import BaseRoute, Route
 
 from demobridge.store import StoreError
 from demobridge.ui import actions, data
-from demobridge.ui.app import clean, ctx, reply
 from demobridge.ui.paths import PathRefused, existing_file
 from demobridge.ui.recordings import describe, list_recordings, recording_dir
+from demobridge.ui.web import clean, ctx, reply
 
 SSE_POLL_S = 0.2
 STORE_FOLDERS = ("recordings", "ui", "runs", "demos", "datasets")  # never the database

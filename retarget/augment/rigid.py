@@ -13,7 +13,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from demobridge_env.pose import Pose
-from retarget.se3 import quat_to_matrix
+from retarget.planner import quat_to_matrix
 
 IDENTITY_QUAT = np.array([1.0, 0.0, 0.0, 0.0])
 

@@ -9,16 +9,19 @@ from numpy.typing import NDArray
 
 from demobridge_env.demo import Demo
 from demobridge_env.env import DemoBridgeEnv
-from retarget.collision.distance import Clearances, CollisionModel
-from retarget.collision.robot import RobotSpheres
-from retarget.collision.world import WorldPool
-from retarget.config import PlannerConfig
 from retarget.events.filtering import filter_demo
 from retarget.events.skeleton import repair_skeleton
 from retarget.hand_gripper import hand_to_gripper
-from retarget.ik import CollisionAwareIk
+from retarget.planner import (
+    Clearances,
+    CollisionAwareIk,
+    CollisionModel,
+    PlannerConfig,
+    RobotSpheres,
+    WorldPool,
+    uniform_dt,
+)
 from retarget.rollout import Rollout, RolloutRecorder
-from retarget.timing import uniform_dt
 
 CLOSE_S = 0.8  # the gripper gets this long to close (as the coordinator's default)
 SELF_ONLY = Clearances(obstacle_m=0.0, table_m=0.0, self_m=0.0)

@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 from demobridge_env.robot import panda_constants as pc
-from retarget.collision.distance import Clearances, CollisionModel
+from retarget.planner import Clearances, CollisionModel
 
 REPEATS = 5
 

@@ -24,7 +24,6 @@ import numpy as np
 
 from demobridge_env.pose import Pose
 from demobridge_env.robot import panda_constants as pc
-from retarget.audit import CollisionAudit
 from retarget.bench.mbm_problems import (
     MBM_JOINT_LIMITS,
     MbmProblem,
@@ -33,6 +32,7 @@ from retarget.bench.mbm_problems import (
     scenario_folders,
 )
 from retarget.bench.tasks import InvalidBenchArgumentError
+from retarget.planner import CollisionAudit
 
 FORMAT_VERSION = 1
 GOAL_TOLERANCE_RAD = 1e-4  # a joint goal is reached exactly; this allows float noise only
@@ -83,9 +83,13 @@ def _judge(
 
 def run_problem(problem: MbmProblem, seed: int, robot_meshes: Path | None) -> MbmOutcome:
     """Plan one problem with a planner built for its scene, and audit the plan."""
-    from retarget.collision.world import WorldPool
-    from retarget.planner import MotionPlanner
-    from retarget.types import InvalidRequestError, PlanningFailed, PlanRequest
+    from retarget.planner import (
+        InvalidRequestError,
+        MotionPlanner,
+        PlanningFailed,
+        PlanRequest,
+        WorldPool,
+    )
 
     audit_opening = 2 * problem.finger_joint_m  # MBM's own finger state (0.13 m apart)
     planner_opening = audit_opening  # plan the robot MBM has: its fingers, its limits

@@ -25,7 +25,7 @@ from numpy.typing import NDArray
 from demobridge_env.errors import DemoBridgeError
 from demobridge_env.pose import Pose
 from demobridge_env.yaml_safe import cap_problems, read_yaml, shorten
-from retarget.audit import Primitive
+from retarget.planner import Primitive
 
 ARM_JOINTS = tuple(f"panda_joint{i}" for i in range(1, 8))
 # The position limits of the URDF MBM validates against (its <limit> tags; its

@@ -5,7 +5,7 @@ A method has a ``name``, the ``settings`` it applies to ("goal", "reference") an
 optimisation baselines all use the scene's one ``MotionPlanner`` (the same collision model,
 costs and OSQP problem). To benchmark your own planner, write a class with those three
 members (use ``problem.scene`` and ``problem.request``; return any object with ``q (T, 7)``
-and ``dt``, e.g. a ``retarget.types.Plan``) and pass ``--methods your.module:YourClass``.
+and ``dt``, e.g. a ``retarget.planner.types.Plan``) and pass ``--methods your.module:YourClass``.
 """
 
 from __future__ import annotations
@@ -19,10 +19,7 @@ import numpy as np
 from demobridge_env.errors import DemoBridgeError
 from demobridge_env.pose import Pose
 from retarget.bench.scenes import BenchScene
-from retarget.ik import IGNORE_SCENE
-from retarget.planner import MotionPlanner
-from retarget.timing import uniform_dt
-from retarget.types import Plan, PlanRequest
+from retarget.planner import IGNORE_SCENE, MotionPlanner, Plan, PlanRequest, uniform_dt
 
 SEGMENTS = 4  # coarse reference waypoints chained by trajopt-seg
 

@@ -12,13 +12,8 @@ from typing import Any
 import numpy as np
 from matplotlib.figure import Figure
 
-from retarget.bench.metrics import (
-    SETTINGS,
-    SPLITS,
-    SUCCESS_THRESHOLD_M,
-    InvalidMetricInputError,
-    method_sort_key,
-)
+from retarget.bench.metrics import SETTINGS, SPLITS, SUCCESS_THRESHOLD_M, method_sort_key
+from retarget.metrics import InvalidMetricInputError
 
 Aggregate = dict[str, dict[str, dict[str, dict[str, Any]]]]
 

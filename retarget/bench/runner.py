@@ -20,16 +20,21 @@ from demobridge_env.env import DemoBridgeEnv
 from demobridge_env.errors import DemoBridgeError
 from demobridge_env.pose import Pose
 from demobridge_env.robot import panda_constants as pc
-from retarget.audit import CollisionAudit, Primitive
 from retarget.bench.env import PlannerBenchTask
 from retarget.bench.methods import BenchProblem, Method
-from retarget.bench.metrics import DEFAULT_D_TH_M, SceneResult, aggregate, endpoint_errors, ndtw
+from retarget.bench.metrics import SceneResult, aggregate
 from retarget.bench.report import format_table, json_summary, plot_results
 from retarget.bench.rollout import execute
 from retarget.bench.scenes import SHORT_SIDE_M, BenchScene, SceneGenerator
-from retarget.config import PlannerConfig
-from retarget.planner import MotionPlanner
-from retarget.types import Attachment, PlanRequest
+from retarget.metrics import DEFAULT_D_TH_M, endpoint_errors, ndtw
+from retarget.planner import (
+    Attachment,
+    CollisionAudit,
+    MotionPlanner,
+    PlannerConfig,
+    PlanRequest,
+    Primitive,
+)
 
 RESULTS_FORMAT_VERSION = 1
 

@@ -22,12 +22,17 @@ from numpy.typing import NDArray
 from demobridge_env.errors import DemoBridgeError
 from demobridge_env.pose import Pose
 from demobridge_env.robot import panda_constants as pc
-from retarget.collision.distance import Clearances, CollisionModel
-from retarget.collision.robot import RobotSpheres
-from retarget.collision.world import ObjectSpheres, WorldPool
-from retarget.config import PlannerConfig
-from retarget.ik import CollisionAwareIk
-from retarget.route import Router, resample_path
+from retarget.planner import (
+    Clearances,
+    CollisionAwareIk,
+    CollisionModel,
+    ObjectSpheres,
+    PlannerConfig,
+    RobotSpheres,
+    Router,
+    WorldPool,
+    resample_path,
+)
 
 Split = Literal["base", "attach"]
 SPLITS: tuple[str, ...] = ("base", "attach")

@@ -19,13 +19,16 @@ from demobridge_env.errors import DemoBridgeError
 from demobridge_env.pose import Pose
 from demobridge_env.robot import panda_constants as pc
 from retarget.bench.checks import check_speed
-from retarget.collision.distance import Clearances, CollisionModel
-from retarget.collision.robot import RobotSpheres
-from retarget.collision.world import WorldPool
-from retarget.config import PlannerConfig
-from retarget.ik import CollisionAwareIk
-from retarget.planner import MotionPlanner
-from retarget.types import PlanRequest
+from retarget.planner import (
+    Clearances,
+    CollisionAwareIk,
+    CollisionModel,
+    MotionPlanner,
+    PlannerConfig,
+    PlanRequest,
+    RobotSpheres,
+    WorldPool,
+)
 
 CLUTTER_KEEP_OUT_M = 0.05
 WORKSPACE_LO = np.array([0.2, -0.55, 0.0])

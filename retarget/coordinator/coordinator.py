@@ -36,7 +36,6 @@ from demobridge_env.env import DemoBridgeEnv
 from demobridge_env.errors import DemoBridgeError
 from demobridge_env.limits import limits
 from demobridge_env.robot import panda_constants as pc
-from retarget.config import PlannerConfig
 from retarget.coordinator.config import CoordinatorConfig
 from retarget.coordinator.demo_targets import DemoTargets, HoldTargets, demo_targets
 from retarget.coordinator.execute import Executor
@@ -44,10 +43,8 @@ from retarget.coordinator.phases import Option, PhaseFailed, PhaseSteps, Repeate
 from retarget.coordinator.report import Attempt, RetargetReport
 from retarget.events.phases import extract_events
 from retarget.grasps import GraspCandidate, ObjectGeometry, grasp_candidates, object_geometry
-from retarget.planner import MotionPlanner
+from retarget.planner import MotionPlanner, Plan, PlannerConfig, PlanningFailed, build_world
 from retarget.rollout import Rollout, RolloutRecorder
-from retarget.scene_world import build_world
-from retarget.types import Plan, PlanningFailed
 
 DIVERSE_ANGLE_RAD = np.deg2rad(30.0)
 DIVERSE_POSITION_M = 0.03

@@ -11,9 +11,8 @@ from numpy.typing import NDArray
 
 from demobridge_env.env import EnvState
 from retarget.coordinator.config import MotionConfig
+from retarget.planner import Plan, knot_times
 from retarget.rollout import RolloutRecorder
-from retarget.timing import knot_times
-from retarget.types import Plan
 
 GRIPPER_OPEN, GRIPPER_CLOSED = 0.0, 1.0
 

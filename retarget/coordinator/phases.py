@@ -24,7 +24,6 @@ from demobridge_env.pose import Pose
 from demobridge_env.robot.reach import reach_offsets
 from demobridge_env.scene.compiler import CompiledScene
 from demobridge_env.scene.spec import ObjectSpec
-from retarget.collision.world import OBSTACLES
 from retarget.coordinator.checks import (
     moved_objects,
     path_deviation_m,
@@ -43,9 +42,16 @@ from retarget.coordinator.reach import (
 from retarget.coordinator.report import Attempt, RetargetReport
 from retarget.coordinator.support import hull_in_world, resting_pose
 from retarget.grasps import GraspCandidate
-from retarget.planner import MotionPlanner
-from retarget.scene_world import object_hull
-from retarget.types import TABLE, Attachment, Plan, PlanningFailed, PlanRequest
+from retarget.planner import (
+    OBSTACLES,
+    TABLE,
+    Attachment,
+    MotionPlanner,
+    Plan,
+    PlanningFailed,
+    PlanRequest,
+    object_hull,
+)
 from tasks.common import yaw_pose
 from tasks.poses import robust_pose
 

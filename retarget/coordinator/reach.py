@@ -27,9 +27,9 @@ from numpy.typing import NDArray
 
 from demobridge_env.pose import Pose
 from demobridge_env.robot.reach import reach_offsets
-from retarget.bench.metrics import ndtw
 from retarget.coordinator.checks import path_deviation_m, peak_tilt_rad
 from retarget.coordinator.paths import thin
+from retarget.metrics import ndtw
 from tasks.poses import tilts_rad
 
 TOUCHDOWN_CLEARANCE_M = 0.03

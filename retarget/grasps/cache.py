@@ -18,17 +18,15 @@ import tempfile
 import warnings
 from dataclasses import asdict
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from demobridge_env.scene.meshes import hull_cache_dir
 from demobridge_env.scene.spec import ObjectSpec
 from retarget.grasps.antipodal import ContactPairs
+from retarget.grasps.config import GraspConfig
 from retarget.grasps.sampling import ObjectFrameGrasps
-
-if TYPE_CHECKING:
-    from retarget.grasps.candidates import GraspConfig
 
 # Bump when a change to the sampling code changes what it returns for the same key.
 CACHE_VERSION = 1

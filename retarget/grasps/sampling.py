@@ -11,18 +11,15 @@ fewer pairs per round, and small features (a handle, a rim) need more samples to
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
 from demobridge_env.robot.panda_constants import GRIPPER_MAX_OPENING_M
 from retarget.grasps.antipodal import ContactPairs, antipodal_pairs, tcp_frames
+from retarget.grasps.config import GraspConfig
 from retarget.grasps.gripper import panda_gripper
 from retarget.grasps.mesh import ObjectGeometry
-
-if TYPE_CHECKING:
-    from retarget.grasps.candidates import GraspConfig
 
 _CHUNK_POINTS = 400_000  # candidates x points per collision block
 

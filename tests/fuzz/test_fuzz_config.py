@@ -20,10 +20,10 @@ from demobridge_env.errors import DemoBridgeError, InvalidConfigError, ResourceL
 from demobridge_env.limits import override_limits
 from demobridge_env.paths import configs_dir
 from perception.config import PerceptionConfig
-from retarget.config import PlannerConfig
 from retarget.coordinator.config import CoordinatorConfig
-from retarget.grasps.candidates import GraspConfig
+from retarget.grasps.config import GraspConfig
 from retarget.hand_gripper import HandGripperConfig
+from retarget.planner.config import PlannerConfig
 
 CONFIGS: dict[str, type] = {
     "coordinator.yaml": CoordinatorConfig,

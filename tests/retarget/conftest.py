@@ -8,10 +8,10 @@ from tests_support import WALL_RADIUS_M, wall_centers
 
 from demobridge.scripted import top_down_grasp
 from demobridge_env.pose import Pose
-from retarget.audit import CollisionAudit, Primitive
-from retarget.collision.distance import Clearances
-from retarget.collision.world import WorldPool
-from retarget.planner import MotionPlanner
+from retarget.planner.audit import CollisionAudit, Primitive
+from retarget.planner.collision.distance import Clearances
+from retarget.planner.collision.world import WorldPool
+from retarget.planner.motion import MotionPlanner
 
 
 @pytest.fixture(scope="module")

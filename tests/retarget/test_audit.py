@@ -16,7 +16,7 @@ from demobridge_env.errors import MeshLoadError
 from demobridge_env.pose import Pose
 from demobridge_env.robot import panda_constants as pc
 from demobridge_env.robot.panda import load_panda_model
-from retarget.audit import FRANKA_MESH_FILES, CollisionAudit, Primitive
+from retarget.planner.audit import FRANKA_MESH_FILES, CollisionAudit, Primitive
 
 URDF_LINK = {
     **{f"link{i}": f"panda_link{i}" for i in range(8)},

@@ -11,11 +11,11 @@ import numpy as np
 import pytest
 
 from demobridge_env.pose import Pose
-from retarget.audit import CollisionAudit, Primitive
 from retarget.bench.runner import _audit
 from retarget.bench.scenes import CLUTTER_KEEP_OUT_M, SHORT_SIDE_M, SceneGenerator
-from retarget.collision.robot import RobotSpheres
-from retarget.route import resample_path
+from retarget.planner.audit import CollisionAudit, Primitive
+from retarget.planner.collision.robot import RobotSpheres
+from retarget.planner.route import resample_path
 
 GENERATOR = SceneGenerator()
 

@@ -11,15 +11,9 @@ from typing import Any
 import numpy as np
 import pytest
 
-from retarget.bench.metrics import (
-    DEFAULT_D_TH_M,
-    SceneResult,
-    aggregate,
-    dtw_distance,
-    endpoint_errors,
-    ndtw,
-)
+from retarget.bench.metrics import SceneResult, aggregate
 from retarget.bench.report import format_table, json_summary, plot_results
+from retarget.metrics import DEFAULT_D_TH_M, dtw_distance, endpoint_errors, ndtw
 
 
 def naive_dtw(R: np.ndarray, Q: np.ndarray) -> float:

@@ -9,10 +9,10 @@ import pytest
 from demobridge_env.pose import Pose
 from demobridge_env.robot import panda_constants as pc
 from demobridge_env.robot.panda import load_sphere_table, sphere_centers_world
-from retarget.collision.distance import TABLE_GROUP, Clearances, CollisionModel, box_sdf
-from retarget.collision.robot import RobotSpheres
-from retarget.collision.world import ObjectSpheres, WorldPool
-from retarget.se3 import rotation_log
+from retarget.planner.collision.distance import TABLE_GROUP, Clearances, CollisionModel, box_sdf
+from retarget.planner.collision.robot import RobotSpheres
+from retarget.planner.collision.world import ObjectSpheres, WorldPool
+from retarget.planner.se3 import rotation_log
 
 T_BASE = Pose(np.array([0.1, -0.2, 0.05]), np.array([np.cos(0.25), 0.0, 0.0, np.sin(0.25)]))
 RNG = np.random.default_rng(7)
@@ -178,7 +178,7 @@ def test_attaching_swaps_object_to_gripper_without_changing_shapes() -> None:
 
 
 def test_self_pairs_are_cached_on_disk_and_a_bad_cache_is_recomputed(tmp_path, monkeypatch) -> None:
-    from retarget.collision import robot as robot_module
+    from retarget.planner.collision import robot as robot_module
 
     monkeypatch.setenv("DEMOBRIDGE_CACHE", str(tmp_path))
     calls = []

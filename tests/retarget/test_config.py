@@ -9,7 +9,7 @@ import yaml
 
 from demobridge_env.errors import InvalidConfigError
 from demobridge_env.paths import configs_dir
-from retarget.config import PlannerConfig
+from retarget.planner.config import PlannerConfig
 
 
 def write(tmp_path: Path, data: dict) -> Path:

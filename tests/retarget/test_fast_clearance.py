@@ -8,12 +8,17 @@ import pytest
 from demobridge_env.errors import DemoBridgeError
 from demobridge_env.pose import Pose
 from demobridge_env.robot import panda_constants as pc
-from retarget.audit import Primitive
-from retarget.collision import fast
-from retarget.collision.compiled import CHECK_CAP_M
-from retarget.collision.distance import TABLE_GROUP, Clearances, CollisionModel, primitive_sdf
-from retarget.collision.robot import RobotSpheres
-from retarget.collision.world import BOX, CAPSULE, CYLINDER, WorldPool
+from retarget.planner.audit import Primitive
+from retarget.planner.collision import fast
+from retarget.planner.collision.compiled import CHECK_CAP_M
+from retarget.planner.collision.distance import (
+    TABLE_GROUP,
+    Clearances,
+    CollisionModel,
+    primitive_sdf,
+)
+from retarget.planner.collision.robot import RobotSpheres
+from retarget.planner.collision.world import BOX, CAPSULE, CYLINDER, WorldPool
 
 needs_numba = pytest.mark.skipif(not fast.available(), reason="numba (the .[fast] extra) absent")
 
@@ -169,8 +174,8 @@ def test_compiled_min_distance_per_group_matches_numpy(model: CollisionModel) ->
 
 @needs_numba
 def test_compiled_motion_check_decides_like_the_numpy_one() -> None:
-    from retarget.config import PlannerConfig
-    from retarget.route import GoalZone, Router
+    from retarget.planner.config import PlannerConfig
+    from retarget.planner.route import GoalZone, Router
 
     prims = [
         ("shelf", Primitive("box", (0.3, 0.3, 0.02), _tilted(0.5, 0.0, 0.45))),
@@ -196,7 +201,7 @@ def test_compiled_motion_check_decides_like_the_numpy_one() -> None:
 
 @pytest.mark.parametrize("opening", [0.0, 0.08, 0.13])
 def test_lever_arms_bound_every_sphere_motion(opening: float) -> None:
-    from retarget.route import lever_arms
+    from retarget.planner.route import lever_arms
 
     robot = RobotSpheres(Pose())
     robot.set_finger_opening(opening)

@@ -10,12 +10,12 @@ from tests_support import WALL_RADIUS_M, wall_centers
 
 from demobridge_env.pose import Pose
 from demobridge_env.robot import panda_constants as pc
-from retarget.audit import CollisionAudit, Primitive
-from retarget.collision.distance import Clearances
-from retarget.collision.world import WorldPool
-from retarget.config import PlannerConfig
-from retarget.planner import MotionPlanner
-from retarget.types import InvalidRequestError, PlanningFailed, PlanRequest
+from retarget.planner.audit import CollisionAudit, Primitive
+from retarget.planner.collision.distance import Clearances
+from retarget.planner.collision.world import WorldPool
+from retarget.planner.config import PlannerConfig
+from retarget.planner.motion import MotionPlanner
+from retarget.planner.types import InvalidRequestError, PlanningFailed, PlanRequest
 
 
 @pytest.fixture(scope="module")

@@ -9,7 +9,7 @@ from numpy.typing import NDArray
 from demobridge_env.pose import Pose
 from demobridge_env.robot import panda_constants as pc
 from retarget.coordinator.paths import compose_path, thin, warp_path
-from retarget.timing import knot_times, uniform_dt
+from retarget.planner.timing import knot_times, uniform_dt
 
 
 def _axis_angle(axis: tuple[float, float, float], angle: float) -> NDArray[np.float64]:

@@ -9,13 +9,13 @@ from tests_support import box_surface_spheres, wall_centers_list
 from demobridge.scripted import top_down_grasp
 from demobridge_env.pose import Pose
 from demobridge_env.robot import panda_constants as pc
-from retarget.audit import CollisionAudit, Primitive
-from retarget.collision.distance import Clearances
-from retarget.collision.world import ObjectSpheres, WorldPool
-from retarget.planner import MotionPlanner
-from retarget.route import resample_path
-from retarget.timing import limits_ok
-from retarget.types import Attachment, InvalidRequestError, PlanningFailed, PlanRequest
+from retarget.planner.audit import CollisionAudit, Primitive
+from retarget.planner.collision.distance import Clearances
+from retarget.planner.collision.world import ObjectSpheres, WorldPool
+from retarget.planner.motion import MotionPlanner
+from retarget.planner.route import resample_path
+from retarget.planner.timing import limits_ok
+from retarget.planner.types import Attachment, InvalidRequestError, PlanningFailed, PlanRequest
 
 GOAL_TOL_M = 0.005
 
@@ -91,7 +91,7 @@ def test_carried_object_keeps_clearance_from_obstacles() -> None:
     seed = np.array([-0.6, -0.3, 0.0, -2.2, 0.0, 2.0, 0.785])
     attach = Attachment("box", T_tcp_object)
     request0 = PlanRequest(q_start=seed, goal=start_pose, attach=attach)
-    planner._configure(request0)
+    planner.configure(request0)
     q0 = planner.ik.seat(start_pose.as_matrix(), [seed], planner.clearances(request0)).q
     goal = top_down_grasp(np.array([0.5, 0.3, 0.25]), np.array([1.0, 0.0, 0.0]))
     plan = planner.plan(PlanRequest(q_start=q0, goal=goal, attach=attach, finger_opening_m=0.06))

@@ -10,9 +10,9 @@ from numpy.typing import NDArray
 from demobridge_env.env import DemoBridgeEnv
 from demobridge_env.pose import Pose
 from retarget.bench.tasks import TASK_ENV_IDS, task_env
-from retarget.collision.distance import primitive_sdf
-from retarget.collision.world import CYLINDER, WorldPool
-from retarget.scene_world import MAX_OBJECT_SPHERES, build_world, hull_spheres, object_hull
+from retarget.planner.collision.distance import primitive_sdf
+from retarget.planner.collision.world import CYLINDER, WorldPool
+from retarget.planner.scene_world import MAX_OBJECT_SPHERES, build_world, hull_spheres, object_hull
 from tasks.common import TABLE
 from tasks.mug_on_plate import PLATE_RADIUS_M, PLATE_THICKNESS_M
 

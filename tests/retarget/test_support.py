@@ -9,7 +9,7 @@ import trimesh
 from demobridge_env.pose import Pose
 from retarget.bench.tasks import task_env
 from retarget.coordinator.support import hull_in_world, resting_pose, top_under
-from retarget.scene_world import object_hull
+from retarget.planner.scene_world import object_hull
 from tasks.common import TABLE
 from tasks.cup_stack import LARGE_RADIUS_M, SMALL_HEIGHT_M, SMALL_RADIUS_M
 from tasks.mug_on_plate import MUG_RADIUS_M, PLATE_RADIUS_M, PLATE_THICKNESS_M

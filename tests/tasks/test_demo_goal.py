@@ -16,7 +16,8 @@ from demobridge_env.errors import DemoBridgeError, InvalidDemoError
 from demobridge_env.pose import Pose
 from demobridge_env.scene.loader import save_scene
 from tasks.cup_stack import CupStack
-from tasks.demo_goal import DemoGoal, DemoGoalTolerances
+from tasks.demo_goal import DemoGoal
+from tasks.demo_goal_types import DemoGoalTolerances
 from tasks.goal_geometry import heading_error_rad, symmetric_about_z
 from tasks.mug_on_plate import MugOnPlate
 from tasks.pour_milk import PourMilk

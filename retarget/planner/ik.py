@@ -15,9 +15,9 @@ import qpsolvers
 from numpy.typing import NDArray
 
 from demobridge_env.robot import panda_constants as pc
-from retarget.collision.distance import Clearances, CollisionModel
-from retarget.config import PlannerConfig
-from retarget.se3 import pose_error
+from retarget.planner.collision.distance import Clearances, CollisionModel
+from retarget.planner.config import PlannerConfig
+from retarget.planner.se3 import pose_error
 
 IK_PAIRS = 24  # collision rows per IK step
 IK_MARGIN_M = 0.05

@@ -24,11 +24,11 @@ from ompl import geometric as og
 from ompl import util as ou
 
 from demobridge_env.robot import panda_constants as pc
-from retarget.collision import fast_motion
-from retarget.collision.compiled import CHECK_CAP_M
-from retarget.collision.distance import Clearances, CollisionModel
-from retarget.config import PlannerConfig
-from retarget.ik import CollisionAwareIk
+from retarget.planner.collision import fast_motion
+from retarget.planner.collision.compiled import CHECK_CAP_M
+from retarget.planner.collision.distance import Clearances, CollisionModel
+from retarget.planner.config import PlannerConfig
+from retarget.planner.ik import CollisionAwareIk
 
 ou.setLogLevel(ou.LogLevel.LOG_WARN)
 

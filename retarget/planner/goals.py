@@ -8,18 +8,17 @@ itself has (it can't be more), while everything else keeps the full clearance.
 from __future__ import annotations
 
 from dataclasses import replace
-from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
 from demobridge_env.pose import Pose
-from retarget.collision.distance import SELF_GROUP, TABLE_GROUP, Clearances, CollisionModel
-from retarget.config import PlannerConfig
-from retarget.route import CERTIFY_THRESHOLD_M, GoalZone, resample_path
-from retarget.timing import timed, uniform_dt
-from retarget.trajopt import TrackingTargets
-from retarget.types import (
+from retarget.planner.collision.distance import Clearances
+from retarget.planner.core import PlannerCore, goal_contacts
+from retarget.planner.route import CERTIFY_THRESHOLD_M, GoalZone, resample_path
+from retarget.planner.timing import timed, uniform_dt
+from retarget.planner.trajopt import TrackingTargets
+from retarget.planner.types import (
     JOINT_LIMIT_SLACK_RAD,
     InvalidRequestError,
     Plan,
@@ -27,55 +26,11 @@ from retarget.types import (
     PlanRequest,
 )
 
-if TYPE_CHECKING:
-    from retarget.planner import MotionPlanner
-
-# The sphere model sticks out past the real robot (1.1 mm at least, up to ~20 mm on the arm's
-# links, 8 mm on the gripper), so a goal that is clear for the real robot can overlap what it
-# grasps or passes in the model. A goal may overlap this deep; the planner allows that depth
-# only near the goal (``retarget.route.GoalZone``).
-GOAL_OVERLAP_M = 0.015
 CERTIFY_RETRIES = 2  # new routes (seeds) tried when the certificate refuses one
 SEED_STRIDE = 100_003
 
 
-def goal_contacts(
-    collision: CollisionModel, goals: NDArray[np.float64], config: PlannerConfig
-) -> tuple[NDArray[np.bool_], tuple[int, ...], float]:
-    """Which goal configurations are usable (overlap nothing deeper than contact), the groups
-    (world group ids, or ``TABLE_GROUP``) that the usable ones come within the planner's
-    clearance of, and the clearance the taper must end at. PlanningFailed if none is usable."""
-    goals = np.atleast_2d(goals)
-    state = collision.robot.evaluate(goals, with_jacobians=False)
-    cand = collision.candidates(state, Clearances(0.0, 0.0, 0.0))
-    world = cand.group != SELF_GROUP
-    d_world = np.where(world, cand.distance, np.inf)
-    usable = d_world.min(axis=1) >= -GOAL_OVERLAP_M
-    if not usable.any():
-        worst = int(np.argmax(d_world.min(axis=1)))
-        g = int(cand.group[worst, np.argmin(d_world[worst])])
-        name = "the table" if g == TABLE_GROUP else repr(collision.world.groups[g])
-        raise PlanningFailed(
-            "goal",
-            f"every joint goal ({len(goals)}) overlaps the world in the planner's sphere "
-            f"model; the best overlaps {name} by {-d_world[worst].min() * 1e3:.1f} mm "
-            f"(at most {GOAL_OVERLAP_M * 1e3:.0f} mm counts as contact)",
-        )
-    near: list[int] = []
-    deepest = np.inf
-    for g in np.unique(cand.group[usable]):
-        if g == SELF_GROUP:
-            continue
-        d = float(cand.distance[usable][cand.group[usable] == g].min())
-        limit = config.table_standoff_m if g == TABLE_GROUP else config.clearance_m
-        if d < limit:
-            near.append(int(g))
-            deepest = min(deepest, d)
-    end = min(config.grasp_clearance_m, deepest - 1e-4)
-    return usable, tuple(near), float(end)
-
-
-def plan_joint_goal(planner: MotionPlanner, request: PlanRequest, times: dict[str, float]) -> Plan:
+def plan_joint_goal(planner: PlannerCore, request: PlanRequest, times: dict[str, float]) -> Plan:
     """RRT-Connect to the nearest reachable joint goal, then refinement with the last
     knot pinned to it."""
     goal_q = request.goal_q
@@ -109,7 +64,7 @@ def plan_joint_goal(planner: MotionPlanner, request: PlanRequest, times: dict[st
 
 
 def _route_refine(
-    planner: MotionPlanner,
+    planner: PlannerCore,
     request: PlanRequest,
     goals: NDArray[np.float64],
     clear: Clearances,
@@ -117,15 +72,15 @@ def _route_refine(
 ) -> Plan:
     T = planner.config.knots
     q0 = request.q_start
-    final = planner._at_knot(clear, T - 1)
+    final = planner.at_knot(clear, T - 1)
     path = None
-    floor = planner._floor(clear)
+    floor = planner.floor(clear)
     with timed(times, "route_rrt"):
         for goal in goals:
             # As for pose goals: route to a straight pre-approach when one is free (and
             # free by the certificate's rule), else to the goal itself.
             T_end, _ = planner.robot.tcp(goal[None])
-            approach = planner._approach(goal, T_end[0], final)
+            approach = planner.approach(goal, T_end[0], final)
             if approach is not None and not planner.router.segments_valid(
                 approach, floor, CERTIFY_THRESHOLD_M
             ):
@@ -153,6 +108,6 @@ def _route_refine(
         result = planner.trajopt.optimize(Q_seed, targets, clear, dt, fix_end=True)
     Q = result.q.copy()
     Q[-1] = goal
-    Q = planner._certified(Q, Q_seed, clear, times)
+    Q = planner.certified(Q, Q_seed, clear, times)
     goal_request = replace(request, goal=Pose.from_matrix(T_goal[0]), goal_q=None)
-    return planner._finish(goal_request, Q, result.iterations, clear, times, strict=True)
+    return planner.finish(goal_request, Q, result.iterations, clear, times, strict=True)

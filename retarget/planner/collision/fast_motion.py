@@ -15,7 +15,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from retarget.collision import fast
+from retarget.planner.collision import fast
 
 MAX_EVALUATIONS = 20_000  # per motion; past this the motion counts as invalid
 

@@ -30,7 +30,7 @@ except ImportError:  # pragma: no cover - exercised where the extra is absent
     numba = None
 
 CHUNK = 8  # world spheres per culling chunk
-_BOX, _CYLINDER, _CAPSULE, _CONVEX = 0, 1, 2, 3  # retarget.collision.world's kind codes
+_BOX, _CYLINDER, _CAPSULE, _CONVEX = 0, 1, 2, 3  # retarget.planner.collision.world's kind codes
 
 
 def available() -> bool:

@@ -16,10 +16,10 @@ import osqp
 from numpy.typing import NDArray
 
 from demobridge_env.robot import panda_constants as pc
-from retarget.collision.distance import ActiveSet, Clearances, CollisionModel
-from retarget.config import PlannerConfig
-from retarget.qp_layout import QpLayout
-from retarget.se3 import pose_error
+from retarget.planner.collision.distance import ActiveSet, Clearances, CollisionModel
+from retarget.planner.config import PlannerConfig
+from retarget.planner.qp_layout import QpLayout
+from retarget.planner.se3 import pose_error
 
 INF = np.inf
 MAX_SLACK_WEIGHT = 1e7

@@ -14,9 +14,9 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
-from retarget.collision import fast
-from retarget.collision.compiled import CompiledChecks
-from retarget.collision.pairs import (
+from retarget.planner.collision import fast
+from retarget.planner.collision.compiled import CompiledChecks
+from retarget.planner.collision.pairs import (
     _BOX,
     _SELF,
     _TABLE,
@@ -28,9 +28,9 @@ from retarget.collision.pairs import (
     Clearances,
     padded_active_set,
 )
-from retarget.collision.robot import RobotSpheres, SphereState
-from retarget.collision.sdf import box_sdf, primitive_sdf  # noqa: F401 (re-exported)
-from retarget.collision.world import WorldPool
+from retarget.planner.collision.robot import RobotSpheres, SphereState
+from retarget.planner.collision.sdf import box_sdf, primitive_sdf  # noqa: F401 (re-exported)
+from retarget.planner.collision.world import WorldPool
 
 
 class CollisionModel(CompiledChecks):

@@ -17,7 +17,7 @@ from numpy.typing import NDArray
 
 from demobridge_env.errors import DemoBridgeError
 from demobridge_env.pose import Pose
-from retarget.audit import Primitive
+from retarget.planner.audit import Primitive
 
 OBSTACLES = "obstacles"
 # Exact primitive kinds, as codes shared by the numpy and the compiled distance kernels. A

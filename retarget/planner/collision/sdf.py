@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from retarget.collision.world import BOX, CAPSULE, CONVEX, CYLINDER
+from retarget.planner.collision.world import BOX, CAPSULE, CONVEX, CYLINDER
 
 
 def box_sdf(

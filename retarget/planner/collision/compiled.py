@@ -13,8 +13,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
-from retarget.collision import fast, fast_active
-from retarget.collision.pairs import (
+from retarget.planner.collision import fast, fast_active
+from retarget.planner.collision.pairs import (
     _FAR_M,
     SELF_GROUP,
     TABLE_GROUP,
@@ -24,8 +24,8 @@ from retarget.collision.pairs import (
 )
 
 if TYPE_CHECKING:
-    from retarget.collision.robot import RobotSpheres
-    from retarget.collision.world import WorldPool
+    from retarget.planner.collision.robot import RobotSpheres
+    from retarget.planner.collision.world import WorldPool
 
 CHECK_CAP_M = 0.06  # checkers report clearances above this as this (they cull beyond it);
 # the motion check needs no more: its first samples are 4 cm of travel apart

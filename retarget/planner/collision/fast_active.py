@@ -7,7 +7,7 @@ keeps only those within ``margin`` of their clearance (at most ``capacity`` per 
 more qualify, the least critical are dropped), so the SQP's linearisation costs a few
 milliseconds. Gradients are then ``normal . J`` from the sphere Jacobians, as before.
 
-Kinds and groups follow ``retarget.collision.distance``: 0 world sphere, 1 primitive,
+Kinds and groups follow ``retarget.planner.collision.distance``: 0 world sphere, 1 primitive,
 2 table, 3 self pair; group ``-1`` table, ``-2`` self.
 """
 
@@ -18,7 +18,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from retarget.collision import fast
+from retarget.planner.collision import fast
 
 NEAREST = 3  # world spheres kept per robot sphere (the numpy path's k nearest)
 

@@ -24,8 +24,8 @@ from scipy.spatial import cKDTree
 
 from demobridge_env.pose import Pose
 from demobridge_env.scene.compiler import CompiledScene
-from retarget.audit import Primitive
-from retarget.collision.world import ObjectSpheres, WorldPool
+from retarget.planner.audit import Primitive
+from retarget.planner.collision.world import ObjectSpheres, WorldPool
 
 SPHERE_RADIUS_M = 0.01  # largest sphere radius on a graspable object's hull
 SPHERE_SPACING = 0.8  # no two sphere feet closer than this many radii; every surface point
