@@ -32,7 +32,7 @@ from tasks.registry import RETARGET_ENV_KWARGS, SCENE_ENV_ID
 from tasks.synthetic.demos import noisy_synthetic_demo
 
 if TYPE_CHECKING:
-    from export.lerobot_writer import ExportReport
+    from export.report import ExportReport
 
 
 @dataclass
@@ -53,7 +53,7 @@ class GenerateReport:
             lines.append(f"  {self.already_done} run(s) were finished by an earlier batch")
         lines += [f"  skipped {demo}: {why}" for demo, why in self.failed]
         if self.exports:
-            from export.lerobot_writer import combine_reports
+            from export.report import combine_reports
 
             lines.append(combine_reports(self.exports).summary())  # the whole batch
         return "\n".join(lines)

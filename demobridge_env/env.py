@@ -35,24 +35,27 @@ from numpy.typing import NDArray
 
 from demobridge_env import rewards
 from demobridge_env.control import denormalize, make_controller
+from demobridge_env.env_spaces import (
+    available_cameras,
+    camera_size,
+    check_action,
+    check_options,
+    choose_cameras,
+    observation_space,
+)
 from demobridge_env.errors import (
     DemoBridgeError,
-    InvalidActionError,
     InvalidStateError,
-    ResourceLimitError,
 )
-from demobridge_env.limits import limit_hint, limits
 from demobridge_env.pose import Pose
 from demobridge_env.rendering import LazyRenderer
 from demobridge_env.robot import panda_constants as pc
-from demobridge_env.robot.panda import WRIST_CAMERA
 from demobridge_env.scene.compiler import compile_scene
 from demobridge_env.scene.edits import ExtraObject, PoseLike, edit_scene
 from demobridge_env.scene_view import SceneView
 from demobridge_env.task import Task
 
 ObsType = Literal["state", "pixels_agent_pos"]
-OBS_TYPES: tuple[str, ...] = ("state", "pixels_agent_pos")
 STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
 SETTLE_S = 0.25
 CLIP_REPORT_TOL = 1e-6  # info["action_clipped"] ignores float32 rounding at the bounds
@@ -117,26 +120,10 @@ class DemoBridgeEnv(gym.Env[dict[str, Any], NDArray[np.float32]]):
             static_object_poses=static_object_poses,
             extra_objects=extra_objects,
         )
-        if obs_type not in OBS_TYPES:
-            raise DemoBridgeError(f"obs_type must be one of {OBS_TYPES}, got {obs_type!r}")
-        if reward_type not in rewards.REWARD_TYPES:
-            raise DemoBridgeError(
-                f"reward_type must be one of {rewards.REWARD_TYPES}, got {reward_type!r}"
-            )
-        if not isinstance(normalize_actions, bool):
-            raise DemoBridgeError(
-                f"normalize_actions must be True or False, got {normalize_actions!r}"
-            )
-        self._render_size = _check_size(width, height, "width/height")
-        if image_size is not None:
-            if not isinstance(image_size, Sequence) or len(image_size) != 2:
-                raise DemoBridgeError(f"image_size must be (width, height), got {image_size!r}")
-            _check_size(image_size[0], image_size[1], "image_size")
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise DemoBridgeError(
-                f"render_mode must be one of {self.metadata['render_modes']} or None, "
-                f"got {render_mode!r}"
-            )
+        self._render_size = check_options(
+            obs_type, reward_type, normalize_actions, width, height, image_size, render_mode,
+            self.metadata["render_modes"],
+        )  # fmt: skip
         self.task_spec = task
         self.task = task.info.name
         self.task_description = task.info.description
@@ -175,15 +162,15 @@ class DemoBridgeEnv(gym.Env[dict[str, Any], NDArray[np.float32]]):
         )
 
         # The scene's cameras, then the robot's own (not in a default camera choice).
-        self.available_cameras = self.compiled.camera_names + tuple(
-            c for c in (WRIST_CAMERA,) if mujoco.mj_name2id(self.model, _CAMERA, c) >= 0
-        )
-        self.camera_names = self._choose_cameras(cameras)
+        self.available_cameras = available_cameras(self.compiled)
+        self.camera_names = choose_cameras(self.compiled, obs_type, cameras)
         self._renderer = LazyRenderer(self.model)
         obs_size: tuple[int | None, int | None] | None = self._render_size
         if image_size is not None:
             obs_size = (int(image_size[0]), int(image_size[1]))
-        self._image_sizes = {name: self._camera_size(name, obs_size) for name in self.camera_names}
+        self._image_sizes = {
+            name: camera_size(self.model, name, obs_size) for name in self.camera_names
+        }
         self.render_camera = render_camera or (
             self.compiled.camera_names[0] if self.compiled.camera_names else None
         )
@@ -206,59 +193,10 @@ class DemoBridgeEnv(gym.Env[dict[str, Any], NDArray[np.float32]]):
             dtype=np.float32,
         )
         self.action_names = self.controller.action_names
-        self.observation_space = self._make_observation_space()
+        self.observation_space = observation_space(self._image_sizes, len(self.object_names))
         self._success_held_s = -1.0
         self._elapsed_steps = 0
         self._has_reset = False
-
-    # ------------------------------------------------------------------ set-up helpers
-    def _choose_cameras(self, cameras: Sequence[str] | None) -> tuple[str, ...]:
-        available = self.available_cameras
-        listed = ", ".join(available) or "(none)"
-        if self.obs_type == "state":
-            if cameras:
-                raise DemoBridgeError(
-                    f"cameras={list(cameras)} needs obs_type='pixels_agent_pos' (obs_type='state' "
-                    f"renders no images); cameras in scene {self.compiled.spec.name!r}: {listed}"
-                )
-            return ()
-        chosen = tuple(cameras) if cameras is not None else self.compiled.camera_names
-        unknown = [c for c in chosen if c not in available]
-        if unknown or not chosen:
-            raise DemoBridgeError(
-                f"unknown camera(s) {unknown or '(none chosen)'}; "
-                f"cameras in scene {self.compiled.spec.name!r}: {listed}"
-            )
-        return chosen
-
-    def _camera_size(
-        self, name: str, override: tuple[int | None, int | None] | None
-    ) -> tuple[int, int]:
-        """(height, width) of a camera's images; ``override`` is (width, height), either None."""
-        width, height = (int(v) for v in self.model.cam_resolution[self.model.camera(name).id])
-        if override is not None:
-            width = int(override[0]) if override[0] is not None else width
-            height = int(override[1]) if override[1] is not None else height
-        return height, width
-
-    def _make_observation_space(self) -> spaces.Dict:
-        inf = np.inf
-        entries: dict[str, spaces.Space[Any]] = {
-            # Unbounded: MuJoCo's joint limits are soft, and random joint targets push joints
-            # 0.16 rad past them; the limits themselves are panda_constants.Q_MIN / Q_MAX.
-            "agent_pos": spaces.Box(-inf, inf, shape=(pc.NUM_JOINTS + 1,), dtype=np.float32),
-            "environment_state": spaces.Box(
-                -inf, inf, shape=(7 * len(self.object_names),), dtype=np.float32
-            ),
-        }
-        if self.camera_names:
-            entries["pixels"] = spaces.Dict(
-                {
-                    name: spaces.Box(0, 255, shape=(*self._image_sizes[name], 3), dtype=np.uint8)
-                    for name in self.camera_names
-                }
-            )
-        return spaces.Dict(entries)
 
     # ------------------------------------------------------------------ gym API
     def reset(
@@ -313,7 +251,7 @@ class DemoBridgeEnv(gym.Env[dict[str, Any], NDArray[np.float32]]):
     ) -> tuple[dict[str, Any], float, bool, bool, dict[str, Any]]:
         if not self._has_reset:
             raise DemoBridgeError("call reset() before step()")
-        act = self._check_action(action)
+        act = check_action(action, self.action_names, self.control_mode)
         clipped = np.clip(act, self._action_low, self._action_high)
         was_clipped = bool(np.any(np.abs(clipped - act) > CLIP_REPORT_TOL))
         if self.normalize_actions:
@@ -344,7 +282,7 @@ class DemoBridgeEnv(gym.Env[dict[str, Any], NDArray[np.float32]]):
             return None
         if self.render_camera is None:
             raise DemoBridgeError(f"scene {self.compiled.spec.name!r} has no camera to render")
-        size = self._camera_size(self.render_camera, self._render_size)
+        size = camera_size(self.model, self.render_camera, self._render_size)
         depth = self.render_mode == "depth_array"
         return self._renderer.render(self.data, self.render_camera, size, depth=depth)
 
@@ -400,22 +338,6 @@ class DemoBridgeEnv(gym.Env[dict[str, Any], NDArray[np.float32]]):
         vadr = self.compiled.object_qvel_adr[name]
         self.data.qvel[vadr : vadr + 6] = 0.0
 
-    def _check_action(self, action: Any) -> NDArray[np.float64]:
-        try:
-            act = np.asarray(action, dtype=np.float64)
-        except (TypeError, ValueError) as exc:
-            raise InvalidActionError(f"action must be numeric, got {action!r}") from exc
-        dim = len(self.action_names)
-        if act.shape != (dim,):
-            raise InvalidActionError(
-                f"action must have shape ({dim},) for control_mode={self.control_mode!r} "
-                f"({', '.join(self.action_names)}), got shape {act.shape}"
-            )
-        if not np.all(np.isfinite(act)):
-            bad = np.flatnonzero(~np.isfinite(act)).tolist()
-            raise InvalidActionError(f"action has non-finite values at indices {bad}: {act}")
-        return act
-
     def _update_success(self, dt: float) -> bool:
         """Evaluate the task's condition and how long it has held without a break.
 
@@ -467,24 +389,3 @@ class DemoBridgeEnv(gym.Env[dict[str, Any], NDArray[np.float32]]):
             self._np_random.bit_generator.state = saved["rng"]
         if saved["state"] is not None:
             self.set_state(saved["state"])
-
-
-_CAMERA = mujoco.mjtObj.mjOBJ_CAMERA
-
-
-def _check_size(width: Any, height: Any, what: str) -> tuple[int | None, int | None] | None:
-    """(width, height) checked as positive pixel counts within ``max_image_pixels``."""
-    if width is None and height is None:
-        return None
-    for name, value in (("width", width), ("height", height)):
-        if value is not None and (
-            isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1
-        ):
-            raise DemoBridgeError(f"{what}: {name} must be a positive integer, got {value!r}")
-    pixels = (width or 1) * (height or 1)
-    if pixels > limits().max_image_pixels:
-        raise ResourceLimitError(
-            f"{what}: {width} x {height} pixels exceeds the limit of "
-            f"{limits().max_image_pixels:,} ({limit_hint('max_image_pixels')})"
-        )
-    return (None if width is None else int(width), None if height is None else int(height))

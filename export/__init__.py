@@ -17,13 +17,14 @@ from export.errors import (
     UnknownCameraError,
 )
 from export.lerobot_env import DemoBridgeEnvConfig
-from export.lerobot_writer import ExportReport, combine_reports, export_rollouts
+from export.lerobot_writer import export_rollouts
 from export.provenance import (
     ProvenanceError,
     load_provenance,
     missing_provenance,
     reattach_provenance,
 )
+from export.report import ExportReport, combine_reports
 
 __all__ = [
     "DatasetExistsError",

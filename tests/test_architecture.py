@@ -23,6 +23,7 @@ LAYERS = {
     "export": 3,
     "demobridge": 4,
 }
+MAX_LINES = 400  # most modules stay under 300; none may pass this
 
 
 @cache
@@ -170,3 +171,14 @@ def test_the_planner_surface_resolves() -> None:
     assert planner.MotionPlanner.__module__ == "retarget.planner.motion"
     with pytest.raises(AttributeError, match="no attribute 'nope'"):
         planner.nope  # noqa: B018
+
+
+@pytest.mark.parametrize("pkg", PACKAGES)
+def test_no_module_is_over_the_size_limit(pkg: str) -> None:
+    long = {
+        name: n
+        for name, path in modules().items()
+        if name.split(".")[0] == pkg
+        and (n := len(path.read_text(encoding="utf-8").splitlines())) > MAX_LINES
+    }
+    assert long == {}

@@ -25,7 +25,7 @@ from demobridge_env.env import DemoBridgeEnv
 from retarget.rollout import Rollout
 
 if TYPE_CHECKING:
-    from export.lerobot_writer import ExportReport
+    from export.report import ExportReport
 
 
 @dataclass(frozen=True)
@@ -82,7 +82,8 @@ def export_with_workers(
     """Like :func:`export.export_rollouts` (the same checks, first, for every rollout), with
     the cameras rendered on ``workers`` workers; episodes are appended as they are rendered."""
     from export import export_rollouts
-    from export.lerobot_writer import check_export, combine_reports
+    from export.checks import check_export
+    from export.report import combine_reports
 
     names = list(sources) if sources is not None else [f"rollout {i}" for i in range(len(rollouts))]
     check_export(rollouts, repo_id, root, cameras, resume=resume, image_size=image_size,

@@ -26,7 +26,7 @@ from demobridge.store import Store
 from retarget.rollout import Rollout, load_rollout
 
 if TYPE_CHECKING:
-    from export.lerobot_writer import ExportReport
+    from export.report import ExportReport
 
 
 @dataclass
@@ -42,7 +42,7 @@ class DatasetSink:
     encode_s: float = 0.0
 
     def __post_init__(self) -> None:
-        from export.lerobot_writer import check_dataset_root
+        from export.checks import check_dataset_root
 
         if self.store is not None:
             known = {Path(d.root) for d in self.store.datasets()}

@@ -9,6 +9,9 @@ a store is never left half-migrated. A store written by a newer DemoBridge (a ve
 from __future__ import annotations
 
 import sqlite3
+from pathlib import Path
+
+from demobridge.store.rows import STORE_FILE, StoreError
 
 SCHEMA_VERSION = 1
 
@@ -109,3 +112,36 @@ def _statements(script: str) -> list[str]:
     """The statements of a migration script (``executescript`` would commit on its own)."""
     lines = [line.split("--", 1)[0] for line in script.splitlines()]
     return [s.strip() for s in "\n".join(lines).split(";") if s.strip()]
+
+
+def connect(path: Path) -> sqlite3.Connection:
+    """A connection to the store's database with the store's settings (foreign keys on, a
+    30 s busy wait, autocommit outside explicit transactions)."""
+    conn = sqlite3.connect(path, timeout=30.0, isolation_level=None)
+    conn.row_factory = sqlite3.Row
+    try:
+        conn.execute("PRAGMA foreign_keys = ON")
+        conn.execute("PRAGMA busy_timeout = 30000")
+        conn.execute("PRAGMA synchronous = NORMAL")
+    except sqlite3.DatabaseError as exc:
+        conn.close()
+        raise StoreError(f"{path} is not a DemoBridge store ({exc})") from exc
+    return conn
+
+
+def check_version(conn: sqlite3.Connection, root: Path) -> int:
+    """The store's schema version (0: an empty database), in WAL mode from now on. Closes
+    ``conn`` and raises StoreError for a file that is not a store or a newer schema."""
+    try:
+        found = version(conn)
+        conn.execute("PRAGMA journal_mode=WAL").fetchone()
+    except sqlite3.DatabaseError as exc:
+        conn.close()
+        raise StoreError(f"{root / STORE_FILE} is not a DemoBridge store ({exc})") from exc
+    if found > SCHEMA_VERSION:
+        conn.close()
+        raise StoreError(
+            f"the store at {root} has schema version {found}, newer than this "
+            f"DemoBridge reads (up to {SCHEMA_VERSION}); upgrade DemoBridge to use it"
+        )
+    return found

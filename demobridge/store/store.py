@@ -33,7 +33,7 @@ from demobridge.store.rows import (
     find_store,
     run_row,
 )
-from demobridge.store.schema import SCHEMA_VERSION, migrate, version
+from demobridge.store.schema import check_version, connect, migrate
 
 __all__ = [
     "FINISHED",
@@ -69,8 +69,8 @@ class Store:
         if root.exists() and not root.is_dir():
             raise StoreError(f"cannot make a store at {root}: it is a file, not a folder")
         root.mkdir(parents=True, exist_ok=True)
-        store = cls(root, _connect(root / STORE_FILE))
-        store._check_version()
+        store = cls(root, connect(root / STORE_FILE))
+        check_version(store.conn, root)
         migrate(store.conn)
         for sub in ("demos", "runs"):
             (root / sub).mkdir(exist_ok=True)
@@ -90,28 +90,13 @@ class Store:
                 f"{root} is not a DemoBridge project store (it has no {STORE_FILE}); "
                 f"create one with `demobridge store init {root}`"
             )
-        store = cls(root, _connect(db))
-        found = store._check_version()
+        store = cls(root, connect(db))
+        found = check_version(store.conn, root)
         if found == 0:
             store.close()
             raise StoreError(f"{db} is an empty SQLite file, not a DemoBridge store")
         migrate(store.conn)
         return store
-
-    def _check_version(self) -> int:
-        try:
-            found = version(self.conn)
-            self.conn.execute("PRAGMA journal_mode=WAL").fetchone()
-        except sqlite3.DatabaseError as exc:
-            self.close()
-            raise StoreError(f"{self.root / STORE_FILE} is not a DemoBridge store ({exc})") from exc
-        if found > SCHEMA_VERSION:
-            self.close()
-            raise StoreError(
-                f"the store at {self.root} has schema version {found}, newer than this "
-                f"DemoBridge reads (up to {SCHEMA_VERSION}); upgrade DemoBridge to use it"
-            )
-        return found
 
     def close(self) -> None:
         self.conn.close()
@@ -395,16 +380,3 @@ class Store:
         for status, n in self.conn.execute("SELECT status, COUNT(*) FROM runs GROUP BY status"):
             out[status] = int(n)
         return out
-
-
-def _connect(path: Path) -> sqlite3.Connection:
-    conn = sqlite3.connect(path, timeout=30.0, isolation_level=None)
-    conn.row_factory = sqlite3.Row
-    try:
-        conn.execute("PRAGMA foreign_keys = ON")
-        conn.execute("PRAGMA busy_timeout = 30000")
-        conn.execute("PRAGMA synchronous = NORMAL")
-    except sqlite3.DatabaseError as exc:
-        conn.close()
-        raise StoreError(f"{path} is not a DemoBridge store ({exc})") from exc
-    return conn

@@ -39,8 +39,11 @@ from demobridge_env.robot import panda_constants as pc
 from retarget.coordinator.config import CoordinatorConfig
 from retarget.coordinator.demo_targets import DemoTargets, HoldTargets, demo_targets
 from retarget.coordinator.execute import Executor
-from retarget.coordinator.phases import Option, PhaseFailed, PhaseSteps, RepeatedLeg
+from retarget.coordinator.grasp import GraspPhase
+from retarget.coordinator.release import ReleasePhase
 from retarget.coordinator.report import Attempt, RetargetReport
+from retarget.coordinator.steps import Option, PhaseFailed, RepeatedLeg
+from retarget.coordinator.transport import TransportPhase
 from retarget.events.phases import extract_events
 from retarget.grasps import GraspCandidate, ObjectGeometry, grasp_candidates, object_geometry
 from retarget.planner import MotionPlanner, Plan, PlannerConfig, PlanningFailed, build_world
@@ -62,7 +65,7 @@ class _AttemptBudgetExhausted(DemoBridgeError):
     pass
 
 
-class Coordinator(PhaseSteps):
+class Coordinator(GraspPhase, TransportPhase, ReleasePhase):
     """Retargets demonstrations in one env; build it once per scene and reuse it."""
 
     def __init__(
