@@ -1,26 +1,36 @@
 # Two entry points do all the set-up on a fresh machine:
-#   make demo   -- retarget the bundled mug-on-plate demo: report, video, LeRobot dataset
+#   make demo   -- the main job on the bundled stereo recording: perceive, retarget, LeRobot export
+#                  (installs only what it needs: the core, the lerobot and fast extras)
 #   make test   -- lint, type-check, the docs site (strict), the fast suite, then the slow suite
 PYTHON := $(shell scripts/find_python.sh)
 VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
+DEMO_STAMP := $(VENV)/.demo-installed
 export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= egl
 
 .PHONY: setup demo test test-fast test-slow lint docs bench fuzz clean
 
-$(STAMP): pyproject.toml constraints.txt scripts/install_system_deps.sh scripts/hands_requirements.txt scripts/setup_hands_venv.sh
-	scripts/install_system_deps.sh
+# What the demo needs; then numba's on-disk cache of the planner kernels, so that the first
+# retarget does not compile them.
+$(DEMO_STAMP): pyproject.toml constraints.txt scripts/install_system_deps.sh
+	scripts/install_system_deps.sh --demo
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -c constraints.txt -e '.[lerobot,fast]'
+	$(PY) -m retarget.planner.warm
+	touch $(DEMO_STAMP)
+
+$(STAMP): $(DEMO_STAMP) scripts/hands_requirements.txt scripts/setup_hands_venv.sh
+	scripts/install_system_deps.sh
 	$(PY) -m pip install -q -c constraints.txt -e '.[dev,lerobot,fast,ray,ui,docs]'
 	scripts/setup_hands_venv.sh $(PYTHON)
 	touch $(STAMP)
 
 setup: $(STAMP)
 
-demo: $(STAMP)
+demo: $(DEMO_STAMP)
 	$(VENV)/bin/demobridge demo --out runs/demo
 
 lint: $(STAMP)

@@ -6,6 +6,7 @@ import argparse
 import json
 import os
 import sys
+import time
 from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
@@ -15,11 +16,26 @@ from demobridge_env.errors import DemoBridgeError
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
-    from demobridge.demo import format_result, run_demo
+    if args.synthetic:
+        from demobridge.demo import format_result, run_demo
 
-    result = run_demo(Path(args.out), seed=args.seed, export=not args.no_export)
-    print(format_result(result))
-    return 0 if result.success else 1
+        result = run_demo(Path(args.out), seed=args.seed, export=not args.no_export)
+        print(format_result(result))
+        return 0 if result.success else 1
+    from demobridge.demo_recording import run_recording_demo
+    from demobridge.perceive import progress_bars
+
+    start = time.perf_counter()
+    progress, bars = progress_bars()
+    try:
+        done = run_recording_demo(
+            Path(args.out), seed=args.seed, export=not args.no_export, progress=progress
+        )
+    finally:
+        for bar in bars:
+            bar.close()
+    print(f"wall time: {time.perf_counter() - start:.1f} s")
+    return 0 if done.success else 1
 
 
 def _cmd_retarget(args: argparse.Namespace) -> int:
@@ -166,7 +182,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     demo = sub.add_parser(
         "demo",
-        help="retarget the bundled mug-on-plate demo: report, run folder, video, LeRobot set",
+        help="the main job on the bundled stereo recording: perceive, retarget, LeRobot export",
+    )
+    demo.add_argument(
+        "--synthetic",
+        action="store_true",
+        help="retarget the bundled synthetic mug-on-plate demo file instead (no perception)",
     )
     demo.add_argument(
         "--out", type=A.out_dir, default="runs/demo", help="output folder (default runs/demo)"

@@ -58,7 +58,7 @@ def _option(text: str) -> tuple[str, str]:
     return key, value
 
 
-def _progress() -> tuple[Callable[[str, int], Callable[[], None]], list[Any]]:
+def progress_bars() -> tuple[Callable[[str, int], Callable[[], None]], list[Any]]:
     from tqdm import tqdm
 
     bars: list[Any] = []
@@ -112,7 +112,7 @@ def _cmd_perceive(args: argparse.Namespace) -> int:
         use_cache=not args.no_cache,
         overlay=not args.no_overlay,
     )
-    progress, bars = _progress()
+    progress, bars = progress_bars()
     try:
         report = perceive(request, progress)
     finally:

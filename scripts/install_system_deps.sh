@@ -1,12 +1,12 @@
 #!/usr/bin/env bash
 # Install the Debian packages headless MuJoCo rendering needs (EGL + OSMesa via Mesa) and the
 # FFmpeg shared libraries that torchcodec (LeRobot's default video decoder) loads, and the
-# Chromium that the web UI's browser test runs.
-# Skips apt entirely when everything is already present.
+# Chromium that the web UI's browser test runs. With --demo, only what `make demo` needs (no
+# Chromium). Skips apt entirely when everything is already present.
 set -eu
 pkgs="libegl1 libgl1 libgl1-mesa-dri libglx-mesa0 libosmesa6"
 pkgs="$pkgs libavcodec59 libavformat59 libavutil57 libswscale6 libswresample4 libavdevice59 libavfilter8"
-pkgs="$pkgs chromium"
+[ "${1:-}" = "--demo" ] || pkgs="$pkgs chromium"
 missing=""
 for p in $pkgs; do
   dpkg -s "$p" >/dev/null 2>&1 || missing="$missing $p"

@@ -95,10 +95,12 @@ def render_recording(
     hand: bool = True,
     progress: Callable[[int, int], None] | None = None,
     frames: range | None = None,
+    fps: float | None = None,
 ) -> Truth:
     """Render ``motion`` (one of ``MOTIONS``) for ``seed`` into ``out`` from the YCB meshes
     under ``data/meshes`` (``cup_mesh`` picks the cup's scan); ``hand=False`` leaves the
-    hand out (the earlier, unoccluded recording); ``frames`` renders only those (a preview)."""
+    hand out (the earlier, unoccluded recording); ``frames`` renders only those (a preview);
+    ``fps`` renders the same motion at another frame rate."""
     if motion not in MOTIONS:
         raise ValueError(f"unknown motion {motion!r}; valid motions: {', '.join(MOTIONS)}")
     os.environ.setdefault("MUJOCO_GL", "egl")
@@ -106,7 +108,7 @@ def render_recording(
 
     from tasks.synthetic.patterns import pattern_demo
 
-    case = pattern_demo(MOTIONS[motion], seed)
+    case = pattern_demo(MOTIONS[motion], seed, fps=fps)
     demo = case.clean
     n = demo.num_frames
     out.mkdir(parents=True, exist_ok=True)
