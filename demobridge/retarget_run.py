@@ -118,7 +118,7 @@ def render_rollout(rollout: Rollout, path: Path, progress: bool = True) -> Path:
             raise DemoBridgeError("the render env returned no frame")
         frames.append(frame)
     env.close()
-    _atomic_write(
+    atomic_write(
         path,
         lambda tmp: imageio.mimwrite(
             str(tmp), frames, fps=round(1 / rollout.control_dt), macro_block_size=1
@@ -127,7 +127,7 @@ def render_rollout(rollout: Rollout, path: Path, progress: bool = True) -> Path:
     return path
 
 
-def _atomic_write(path: Path, write: Callable[[Path], object]) -> None:
+def atomic_write(path: Path, write: Callable[[Path], object]) -> None:
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}-", suffix=path.suffix)
     os.close(fd)
     try:
@@ -154,10 +154,10 @@ def write_run(result: RetargetResult, run_dir: Path, video: bool = True) -> RunF
     for number, qs in result.attempt_plans.items():  # every attempt's plans, for viewers
         for k, q in enumerate(qs):
             arrays[f"attempt/{number}/{k}/q"] = q
-    _atomic_write(trajectory, lambda tmp: np.savez(tmp, **arrays))  # type: ignore[arg-type]
+    atomic_write(trajectory, lambda tmp: np.savez(tmp, **arrays))  # type: ignore[arg-type]
     report = run_dir / "report.json"
     text = json.dumps(result.report.to_dict(), indent=2)
-    _atomic_write(report, lambda tmp: tmp.write_text(text))
+    atomic_write(report, lambda tmp: tmp.write_text(text))
     video_path = None
     if video and result.rollout.num_steps:
         video_path = render_rollout(result.rollout, run_dir / "rollout.mp4")
@@ -178,5 +178,5 @@ def run_retarget(
     run_dir.mkdir(parents=True, exist_ok=True)
     copy = run_dir / DEMO_COPY
     if demo_path.resolve() != copy.resolve():  # the run folder keeps what it was made from
-        _atomic_write(copy, lambda tmp: shutil.copyfile(demo_path, tmp))
+        atomic_write(copy, lambda tmp: shutil.copyfile(demo_path, tmp))
     return result, write_run(result, run_dir, video=video)

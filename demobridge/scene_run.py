@@ -16,7 +16,7 @@ import shutil
 from pathlib import Path
 from typing import Any
 
-from demobridge.retarget_run import RunFiles, _atomic_write, retarget_in, write_run
+from demobridge.retarget_run import RunFiles, atomic_write, retarget_in, write_run
 from demobridge_env.demo import Demo
 from demobridge_env.demo_io import load_demo
 from demobridge_env.errors import DemoBridgeError
@@ -84,9 +84,9 @@ def run_retarget_scene(
     spec, _, placement = prepare_scene(scene_path, demo, place_robot, confine_paths)
     run_dir.mkdir(parents=True, exist_ok=True)
     scene_copy, demo_copy = run_dir / "scene.yaml", run_dir / "demo.npz"
-    _atomic_write(scene_copy, lambda tmp: save_scene(spec, tmp))
+    atomic_write(scene_copy, lambda tmp: save_scene(spec, tmp))
     if demo_path.resolve() != demo_copy.resolve():
-        _atomic_write(demo_copy, lambda tmp: shutil.copyfile(demo_path, tmp))
+        atomic_write(demo_copy, lambda tmp: shutil.copyfile(demo_path, tmp))
     env_kwargs = {
         "scene": str(scene_copy.resolve()),
         "demo": str(demo_copy.resolve()),

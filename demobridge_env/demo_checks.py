@@ -52,7 +52,7 @@ _OBJECT_PREFIXES = ("object_pose/", "object_valid/")
 _MAX_LISTED_FRAMES = 5
 
 
-class _Problems:
+class Problems:
     """Problem lines ``"<source>: <key>: <message>"``, raised together as one error."""
 
     def __init__(self, source: str) -> None:
@@ -87,7 +87,7 @@ class _Header:
     fps: float | None = None
 
 
-def _check_header(p: _Problems, arrays: Mapping[str, NDArray[Any]]) -> _Header:
+def check_header(p: Problems, arrays: Mapping[str, NDArray[Any]]) -> _Header:
     raw = arrays.get("header")
     if raw is None:
         p.missing("header", "missing: a 0-d string array holding the JSON header")
@@ -129,10 +129,10 @@ def _check_header(p: _Problems, arrays: Mapping[str, NDArray[Any]]) -> _Header:
             f"{', '.join(HAND_KEYPOINT_NAMES)}; got {short_repr(data['keypoint_names'])}",
         )
     source = data.get("source")
-    if "source" in data and not (isinstance(source, str) and _is_plain_text(source)):
+    if "source" in data and not (isinstance(source, str) and is_plain_text(source)):
         p.add("header.source", f"must be a string of printable text, got {short_repr(source)}")
         source = None
-    fps = _check_fps(p, "header.fps", data["fps"]) if "fps" in data else None
+    fps = check_fps(p, "header.fps", data["fps"]) if "fps" in data else None
     return _Header(
         objects=_header_objects(p, data["objects"]) if "objects" in data else None,
         camera_pose=_header_pose(p, data["camera_pose"]) if "camera_pose" in data else None,
@@ -141,7 +141,7 @@ def _check_header(p: _Problems, arrays: Mapping[str, NDArray[Any]]) -> _Header:
     )
 
 
-def _header_pose(p: _Problems, raw: Any) -> Pose | None:
+def _header_pose(p: Problems, raw: Any) -> Pose | None:
     if not isinstance(raw, dict) or set(raw) != {"position", "quat_wxyz"}:
         p.add(
             "header.camera_pose",
@@ -160,7 +160,7 @@ def _header_pose(p: _Problems, raw: Any) -> Pose | None:
 
 
 def _numbers(
-    p: _Problems, key: str, raw: Any, size: int, max_abs: float
+    p: Problems, key: str, raw: Any, size: int, max_abs: float
 ) -> NDArray[np.float64] | None:
     """``size`` JSON numbers, each within ``max_abs``, as floats; reports anything else."""
     if not isinstance(raw, list) or len(raw) != size or not all(_is_number(v) for v in raw):
@@ -172,7 +172,7 @@ def _numbers(
     return np.array([float(v) for v in raw])
 
 
-def _is_plain_text(text: str) -> bool:
+def is_plain_text(text: str) -> bool:
     """Printable and encodable (no lone surrogates), so it can be shown and written back."""
     try:
         text.encode("utf-8")
@@ -185,7 +185,7 @@ def _is_number(value: Any) -> bool:
     return not isinstance(value, bool) and isinstance(value, int | float)
 
 
-def _header_objects(p: _Problems, raw: Any) -> tuple[str, ...] | None:
+def _header_objects(p: Problems, raw: Any) -> tuple[str, ...] | None:
     if not isinstance(raw, list):
         p.add("header.objects", f"expected a list of object names, got {short_repr(raw)}")
         return None
@@ -205,13 +205,13 @@ def _header_objects(p: _Problems, raw: Any) -> tuple[str, ...] | None:
     return tuple(names)
 
 
-def _object_names_in(arrays: Mapping[str, NDArray[Any]]) -> tuple[str, ...]:
+def object_names_in(arrays: Mapping[str, NDArray[Any]]) -> tuple[str, ...]:
     names = [key.split("/", 1)[1] for key in arrays if key.startswith(_OBJECT_PREFIXES)]
     return tuple(dict.fromkeys(names))
 
 
-def _check_array_names(
-    p: _Problems, arrays: Mapping[str, NDArray[Any]], names: Sequence[str], names_known: bool
+def check_array_names(
+    p: Problems, arrays: Mapping[str, NDArray[Any]], names: Sequence[str], names_known: bool
 ) -> None:
     expected = {"header", *_TRACK_KEYS}
     expected.update(f"{prefix}{n}" for prefix in _OBJECT_PREFIXES for n in names)
@@ -229,7 +229,7 @@ def _check_array_names(
             p.add(key, f"unknown array; valid arrays: {valid}")
 
 
-def _check_fps(p: _Problems, key: str, fps: Any) -> float | None:
+def check_fps(p: Problems, key: str, fps: Any) -> float | None:
     if isinstance(fps, bool | np.bool_) or not isinstance(
         fps, int | float | np.integer | np.floating
     ):
@@ -244,7 +244,7 @@ def _check_fps(p: _Problems, key: str, fps: Any) -> float | None:
     return float(fps)
 
 
-def _check_tracks(p: _Problems, arrays: Mapping[str, NDArray[Any]], names: Sequence[str]) -> None:
+def check_tracks(p: Problems, arrays: Mapping[str, NDArray[Any]], names: Sequence[str]) -> None:
     """Shapes, dtypes, frame counts, finiteness and unit quaternions in valid frames."""
     num_frames = _check_time(p, arrays.get("t"))
     hand_valid = _mask(p, arrays, "hand_valid", num_frames)
@@ -265,7 +265,7 @@ def _check_tracks(p: _Problems, arrays: Mapping[str, NDArray[Any]], names: Seque
             )
 
 
-def _check_time(p: _Problems, t: NDArray[Any] | None) -> int | None:
+def _check_time(p: Problems, t: NDArray[Any] | None) -> int | None:
     """The frame count ``T`` from ``t``, or ``None`` if ``t`` is missing or not 1-D."""
     if t is None:
         p.missing("t")
@@ -304,7 +304,7 @@ def _check_time(p: _Problems, t: NDArray[Any] | None) -> int | None:
 
 
 def _mask(
-    p: _Problems, arrays: Mapping[str, NDArray[Any]], key: str, num_frames: int | None
+    p: Problems, arrays: Mapping[str, NDArray[Any]], key: str, num_frames: int | None
 ) -> NDArray[np.bool_] | None:
     mask = arrays.get(key)
     if mask is None:
@@ -320,7 +320,7 @@ def _mask(
 
 
 def _track(
-    p: _Problems,
+    p: Problems,
     arrays: Mapping[str, NDArray[Any]],
     key: str,
     frame_shape: tuple[int, ...],
@@ -341,7 +341,7 @@ def _track(
 
 
 def _check_valid_frames(
-    p: _Problems,
+    p: Problems,
     key: str,
     values: NDArray[np.float64] | None,
     valid: NDArray[np.bool_] | None,

@@ -64,13 +64,13 @@ from demobridge_env.demo_checks import (  # noqa: F401 (re-exported)
     MIN_FRAME_STEP_S,
     SUPPORTED_FORMAT_VERSIONS,
     UNITS,
-    _check_array_names,
-    _check_fps,
-    _check_header,
-    _check_tracks,
-    _is_plain_text,
-    _object_names_in,
-    _Problems,
+    Problems,
+    check_array_names,
+    check_fps,
+    check_header,
+    check_tracks,
+    is_plain_text,
+    object_names_in,
 )
 from demobridge_env.errors import InvalidDemoError
 from demobridge_env.limits import limits
@@ -127,12 +127,12 @@ def save_demo(demo: Demo, path: str | Path) -> None:
 def load_demo(path: str | Path) -> Demo:
     """Read and validate a demo file; raises ``InvalidDemoError`` listing every problem."""
     path = Path(path)
-    p = _Problems(str(path))
+    p = Problems(str(path))
     arrays = read_npz(path, p.source, p.add)
-    header = _check_header(p, arrays)
-    names = header.objects if header.objects is not None else _object_names_in(arrays)
-    _check_array_names(p, arrays, names, header.objects is not None)
-    _check_tracks(p, arrays, names)
+    header = check_header(p, arrays)
+    names = header.objects if header.objects is not None else object_names_in(arrays)
+    check_array_names(p, arrays, names, header.objects is not None)
+    check_tracks(p, arrays, names)
     p.raise_if_any()
     if header.camera_pose is None or header.source is None or header.fps is None:
         raise fatal(p.source, "header: unreadable")  # reported above
@@ -152,7 +152,7 @@ def load_demo(path: str | Path) -> Demo:
 
 def demo_problems(demo: Demo, source: str | None = None) -> list[str]:
     """Every problem with an in-memory ``demo`` (empty when it is valid)."""
-    p = _Problems(demo.source if source is None else source)
+    p = Problems(demo.source if source is None else source)
     names = list(demo.object_poses)
     if len(names) > limits().max_objects:
         limit = limits().max_objects
@@ -169,14 +169,14 @@ def demo_problems(demo: Demo, source: str | None = None) -> list[str]:
                 f"object_valid/{name}",
                 f"object {short_repr(name)} has a validity mask but no poses",
             )
-    _check_fps(p, "fps", demo.fps)
+    check_fps(p, "fps", demo.fps)
     if not isinstance(demo.T_world_camera, Pose):
         p.add("T_world_camera", f"must be a Pose, got {type(demo.T_world_camera).__name__}")
     elif np.abs(demo.T_world_camera.position).max() > MAX_ABS_POSITION_M:
         p.add("T_world_camera", f"position beyond {MAX_ABS_POSITION_M:g} m of the origin")
-    if not (isinstance(demo.source, str) and _is_plain_text(demo.source)):
+    if not (isinstance(demo.source, str) and is_plain_text(demo.source)):
         p.add("source", f"must be a string of printable text, got {short_repr(demo.source)}")
-    _check_tracks(p, _demo_arrays(demo), names)
+    check_tracks(p, _demo_arrays(demo), names)
     return p.listed()
 
 

@@ -15,7 +15,7 @@ from numpy.typing import NDArray
 
 from retarget.planner.collision import fast, fast_active
 from retarget.planner.collision.pairs import (
-    _FAR_M,
+    FAR_M,
     SELF_GROUP,
     TABLE_GROUP,
     ActiveSet,
@@ -67,7 +67,7 @@ class CompiledChecks:
         dist, dl, gr = take(d), take(delta), take(group)
         grad = np.take_along_axis(gradient, pick[..., None], axis=1)
         live = np.isfinite(dist)
-        dist = np.where(live, dist, _FAR_M)
+        dist = np.where(live, dist, FAR_M)
         dl = np.where(live, dl, 0.0)
         gr = np.where(live, gr, SELF_GROUP)
         return padded_active_set(dist, grad, dl, live, gr, per_knot)

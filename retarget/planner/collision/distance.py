@@ -17,10 +17,10 @@ from scipy.spatial import cKDTree
 from retarget.planner.collision import fast
 from retarget.planner.collision.compiled import CompiledChecks
 from retarget.planner.collision.pairs import (
-    _BOX,
-    _SELF,
-    _TABLE,
-    _WORLD_SPHERE,
+    PAIR_BOX,
+    PAIR_SELF,
+    PAIR_TABLE,
+    PAIR_WORLD_SPHERE,
     SELF_GROUP,
     TABLE_GROUP,
     ActiveSet,
@@ -76,7 +76,7 @@ class CollisionModel(CompiledChecks):
             center_dist, nn = tree.query(c.reshape(-1, 3), k=k)
             nn = ids[nn.reshape(T, S, k)]
             d = center_dist.reshape(T, S, k) - r[None, :, None] - w.sphere_radii[nn]
-            add(d, w.sphere_group[nn], nn, _WORLD_SPHERE, spheres[:, None])
+            add(d, w.sphere_group[nn], nn, PAIR_WORLD_SPHERE, spheres[:, None])
 
         boxes = np.flatnonzero(w.group_active[w.prim_group])
         if len(boxes):
@@ -90,24 +90,24 @@ class CollisionModel(CompiledChecks):
                 w.planes,
             )
             d = sdf.reshape(T, S, B) - r[None, :, None]
-            add(d, w.prim_group[boxes], boxes, _BOX, spheres[:, None])
+            add(d, w.prim_group[boxes], boxes, PAIR_BOX, spheres[:, None])
 
         if w.table_z is not None:
             d = c[..., 2] - r[None, :] - w.table_z
-            add(d, np.array(TABLE_GROUP), np.array(-1), _TABLE, spheres)
+            add(d, np.array(TABLE_GROUP), np.array(-1), PAIR_TABLE, spheres)
 
         pairs = self.robot.self_pairs
         if len(pairs):
             d = np.linalg.norm(c[:, pairs[:, 0]] - c[:, pairs[:, 1]], axis=-1)
             d -= r[pairs[:, 0]] + r[pairs[:, 1]]
-            add(d, np.array(SELF_GROUP), pairs[:, 1], _SELF, pairs[:, 0])
+            add(d, np.array(SELF_GROUP), pairs[:, 1], PAIR_SELF, pairs[:, 0])
 
         dist_all = np.concatenate(dist, axis=1)
         group_all = np.concatenate(group, axis=1)
         kind_all, sphere_all = np.concatenate(kind), np.concatenate(sphere)
         # The base link cannot move: its contact with what it stands on is not the planner's.
         fixed = self.robot.parent[state.index[sphere_all]] == 0
-        dist_all[:, fixed & (kind_all != _SELF)] = np.inf
+        dist_all[:, fixed & (kind_all != PAIR_SELF)] = np.inf
         delta = np.full(dist_all.shape, clear.obstacle_m)
         delta[group_all == TABLE_GROUP] = clear.table_m
         delta[group_all == SELF_GROUP] = clear.self_m
@@ -136,21 +136,21 @@ class CollisionModel(CompiledChecks):
         pa = state.centers[t_idx, sphere]  # (T, M, 3)
         n = np.zeros(pa.shape)
         w = self.world
-        m = kind == _WORLD_SPHERE
+        m = kind == PAIR_WORLD_SPHERE
         if m.any():
             diff = pa[m] - w.sphere_centers[other[m]]
             n[m] = diff / np.maximum(np.linalg.norm(diff, axis=-1), 1e-12)[:, None]
-        m = kind == _SELF
+        m = kind == PAIR_SELF
         if m.any():
             diff = pa[m] - state.centers[t_idx[m], other[m]]
             n[m] = diff / np.maximum(np.linalg.norm(diff, axis=-1), 1e-12)[:, None]
-        m = kind == _BOX
+        m = kind == PAIR_BOX
         if m.any():
             o = other[m]
             _, n[m] = primitive_sdf(
                 pa[m], w.prim_T_world[o], w.prim_size[o], w.prim_kind[o], w.planes
             )
-        n[kind == _TABLE] = (0.0, 0.0, 1.0)
+        n[kind == PAIR_TABLE] = (0.0, 0.0, 1.0)
         return n
 
     def active_set(
@@ -191,7 +191,7 @@ class CollisionModel(CompiledChecks):
         t_idx = np.arange(T)[:, None]
         J = state.jacobians  # (T, S, 3, 7)
         grad = np.einsum("tmi,tmij->tmj", n, J[t_idx, sphere])
-        is_self = kind == _SELF
+        is_self = kind == PAIR_SELF
         if is_self.any():
             grad_b = np.einsum("tmi,tmij->tmj", n, J[t_idx, np.where(is_self, other, 0)])
             grad -= grad_b * is_self[..., None]

@@ -53,7 +53,7 @@ class Packed:
         """``min(clearance, cap)`` per row of ``Q (N, 7)``; ``taper (N,)`` is the tapered
         clearance per row. Past ``cap`` the kernel culls, so a cap makes checks cheaper."""
         out = np.empty(len(Q))
-        _KERNEL(Q, taper, stop_below, cap, out, *self.arrays)
+        KERNEL(Q, taper, stop_below, cap, out, *self.arrays)
         return out
 
 
@@ -213,8 +213,8 @@ def _kernel_py(
     alive_c = np.empty(chunks.shape[0], dtype=np.int64)
     alive_p = np.empty(prims.shape[0], dtype=np.int64)
     for n in range(Q.shape[0]):
-        _sphere_centers(Q[n], base, dh, robot, F, R, C)
-        _group_centers(F, groups, GC)
+        sphere_centers(Q[n], base, dh, robot, F, R, C)
+        group_centers(F, groups, GC)
         tv = taper[n]
         dmax = max(d_obst, tv)
         best = cap
@@ -356,6 +356,6 @@ def jit(f):
 
 
 _primitive_sdf = jit(_primitive_sdf_py)
-_sphere_centers = jit(_sphere_centers_py)
-_group_centers = jit(_group_centers_py)
-_KERNEL = jit(_kernel_py)
+sphere_centers = jit(_sphere_centers_py)
+group_centers = jit(_group_centers_py)
+KERNEL = jit(_kernel_py)

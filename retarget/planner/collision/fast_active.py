@@ -146,8 +146,8 @@ def _active_py(
         for s in range(int(groups[g, 0]), int(groups[g, 1])):
             member[s] = g
     for n in range(Q.shape[0]):
-        fast._sphere_centers(Q[n], base, dh, robot, F, R, C)
-        fast._group_centers(F, groups, GC)
+        fast.sphere_centers(Q[n], base, dh, robot, F, R, C)
+        fast.group_centers(F, groups, GC)
         tv = taper[n]
         reach = max(d_obst, tv) + margin
         last_group, nc, npr = -1, 0, 0

@@ -69,7 +69,7 @@ def _clearance_at_py(s, a, b, goals, floor, radius, base, taper, thr, cap, row, 
         tv[0] = floor + (max(base, floor) - floor) * t
     else:
         tv[0] = taper
-    fast._KERNEL(row, tv, thr, cap, one, *arrays)
+    fast.KERNEL(row, tv, thr, cap, one, *arrays)
     return one[0]
 
 

@@ -9,8 +9,8 @@ from numpy.typing import NDArray
 
 TABLE_GROUP = -1  # pseudo group id of the table half-space
 SELF_GROUP = -2
-_WORLD_SPHERE, _BOX, _TABLE, _SELF = 0, 1, 2, 3
-_FAR_M = 1e3  # distance reported for padding rows
+PAIR_WORLD_SPHERE, PAIR_BOX, PAIR_TABLE, PAIR_SELF = 0, 1, 2, 3
+FAR_M = 1e3  # distance reported for padding rows
 
 
 @dataclass(frozen=True)
@@ -64,7 +64,7 @@ def padded_active_set(
     M = distance.shape[1]
     if M < per_knot:
         pad = ((0, 0), (0, per_knot - M))
-        distance = np.pad(distance, pad, constant_values=_FAR_M)
+        distance = np.pad(distance, pad, constant_values=FAR_M)
         delta, active = np.pad(delta, pad), np.pad(active, pad)
         group = np.pad(group, pad, constant_values=SELF_GROUP)
         gradient = np.pad(gradient, (*pad, (0, 0)))
