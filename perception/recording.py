@@ -111,6 +111,10 @@ def open_view(spec: str, fps: float = 30.0) -> View:
         raise RecordingError(
             f"{spec}: not a video ({', '.join(VIDEO_EXTENSIONS)}) nor an image folder or glob"
         )
+    if not path.exists() and not glob.has_magic(spec):
+        raise RecordingError(
+            f"{spec}: no such file or folder (give a video, an image folder or a glob)"
+        )
     paths = image_paths(spec)
     first = read_image(paths[0])
     h, w = first.shape[:2]

@@ -44,6 +44,13 @@ def test_corrupt_video_is_refused(tmp_path: Path) -> None:
         open_recording(str(bad), str(bad))
 
 
+def test_a_missing_view_is_named_as_missing(tmp_path: Path) -> None:
+    with pytest.raises(RecordingError, match=r"left\.mp4: no such file or folder"):
+        open_recording(str(tmp_path / "left.mp4"), str(tmp_path / "right.mp4"))
+    with pytest.raises(RecordingError, match="no images"):  # a glob that matches nothing
+        open_recording(str(tmp_path / "*.png"), str(tmp_path / "*.png"))
+
+
 def _request(tmp_path: Path, calib_size: tuple[int, int], prompt: Prompt) -> PerceiveRequest:
     _frames(tmp_path / "l", 3)
     _frames(tmp_path / "r", 3)
