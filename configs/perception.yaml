@@ -2,7 +2,8 @@
 # Lengths in metres, disparities and windows in pixels, densities in kg/m^3.
 format_version: 1
 depth:
-  backend: sgbm            # OpenCV StereoSGBM (a learned stereo backend can register here)
+  backend: sgbm            # OpenCV StereoSGBM; or mccnn: learned MC-CNN cost + SGM, needs
+                           # pip install 'demobridge[stereo]' (docs/perception.md)
   num_disparities: 128     # search range, a multiple of 16
   block_size: 5
   uniqueness_ratio: 10
@@ -17,6 +18,10 @@ depth:
   min_texture: 4.0         # grey-level std over the block below which a pixel gets no depth
                            # (SGBM fills plain surfaces in from their edges, centimetres off;
                            # costs 16 points of density on Middlebury aloe, 0 for none)
+  mccnn_model: fast_dw     # mccnn only: the wheel's ONNX network (fast_dw, or fast_int8)
+  mccnn_p1: 0.4            # mccnn only: SGM penalties on its cost (1 - cosine, 0..2) for a
+  mccnn_p2: 2.0            # 1 px / larger disparity step (chosen on Motorcycle, not Aloe)
+  mccnn_paths: 8           # mccnn only: SGM aggregation paths, 4 or 8
 table:
   iterations: 400          # RANSAC hypotheses
   inlier_m: 0.004

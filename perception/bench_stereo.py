@@ -44,7 +44,7 @@ def disparity_errors(
     }
 
 
-def _aloe(data: Path) -> tuple[NDArray, NDArray, NDArray] | None:
+def aloe_pair(data: Path) -> tuple[NDArray, NDArray, NDArray] | None:
     folder = data / "stereo" / "opencv"
     if not (folder / "aloeGT.png").is_file():
         return None
@@ -55,7 +55,7 @@ def _aloe(data: Path) -> tuple[NDArray, NDArray, NDArray] | None:
     return np.ascontiguousarray(left), np.ascontiguousarray(right), gt
 
 
-def _motorcycle() -> tuple[NDArray, NDArray, NDArray] | None:
+def motorcycle_pair() -> tuple[NDArray, NDArray, NDArray] | None:
     try:
         from skimage import data as skdata
     except ImportError:
@@ -69,8 +69,8 @@ def _motorcycle() -> tuple[NDArray, NDArray, NDArray] | None:
 def run(data: Path, config: DepthConfig | None = None) -> dict[str, dict[str, float]]:
     base = config or PerceptionConfig.load().depth
     pairs = {
-        "aloe": (_aloe(data), 256),  # full-size Aloe needs a 256 px search range
-        "motorcycle": (_motorcycle(), 128),
+        "aloe": (aloe_pair(data), 256),  # full-size Aloe needs a 256 px search range
+        "motorcycle": (motorcycle_pair(), 128),
     }
     results: dict[str, dict[str, float]] = {}
     for name, (pair, num_disp) in pairs.items():

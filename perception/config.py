@@ -27,9 +27,10 @@ def _unit(name: str, value: float) -> None:
 
 @dataclass(frozen=True)
 class DepthConfig:
-    """Stereo matching (``backend``: sgbm). ``lr_max_diff_px`` is the left-right check."""
+    """Stereo matching (``backend``: sgbm, or mccnn with the ``stereo`` extra).
+    ``lr_max_diff_px`` is the left-right check; the ``mccnn_*`` fields are mccnn's alone."""
 
-    backend: Literal["sgbm"] = "sgbm"
+    backend: Literal["sgbm", "mccnn"] = "sgbm"
     num_disparities: int = 128
     block_size: int = 5
     uniqueness_ratio: int = 10
@@ -42,8 +43,17 @@ class DepthConfig:
     min_depth_m: float = 0.1
     max_depth_m: float = 5.0
     min_texture: float = 0.0  # grey-level std over the block; below it, no disparity
+    mccnn_model: Literal["fast_dw", "fast_int8"] = "fast_dw"  # the wheel's ONNX MC-CNN
+    mccnn_p1: float = 0.4  # SGM penalties on the MC-CNN cost (1 - cosine, in [0, 2]) ...
+    mccnn_p2: float = 2.0  # ... for a 1 px and a larger disparity change between neighbours
+    mccnn_paths: int = 8  # SGM aggregation paths: 4 or 8
 
     def __post_init__(self) -> None:
+        _positive("mccnn_p1", self.mccnn_p1)
+        if self.mccnn_p2 < self.mccnn_p1:
+            raise ValueError(f"mccnn_p2 ({self.mccnn_p2}) must be >= mccnn_p1 ({self.mccnn_p1})")
+        if self.mccnn_paths not in (4, 8):
+            raise ValueError(f"mccnn_paths must be 4 or 8, got {self.mccnn_paths}")
         if self.min_texture < 0:
             raise ValueError(f"min_texture must be >= 0, got {self.min_texture}")
         if self.num_disparities < 16 or self.num_disparities % 16:

@@ -2,9 +2,11 @@
 
 A backend is any object with ``disparity(left, right) -> (H, W) float32`` pixels, NaN where
 it has no match (the ``DepthBackend`` protocol). ``make_depth_backend`` builds the one that
-``configs/perception.yaml``'s ``depth.backend`` names, from ``DEPTH_BACKENDS``. A learned
-matcher (FoundationStereo, RAFT-Stereo) plugs in as one more entry whose module imports its
-framework inside ``__init__``. ``depth_from_disparity`` turns disparity into metric depth.
+``configs/perception.yaml``'s ``depth.backend`` names, from ``DEPTH_BACKENDS``: ``sgbm``
+(OpenCV) or ``mccnn`` (a learned MC-CNN matching cost with semi-global matching; its module
+imports onnxruntime and the ``mccnn`` weights only when it is built, and names the ``stereo``
+extra when they are missing). Another learned matcher (FoundationStereo, RAFT-Stereo) plugs
+in the same way. ``depth_from_disparity`` turns disparity into metric depth.
 """
 
 from __future__ import annotations
@@ -31,7 +33,16 @@ def _sgbm(config: DepthConfig) -> DepthBackend:
     return SgbmBackend(config)
 
 
-DEPTH_BACKENDS: dict[str, Callable[[DepthConfig], DepthBackend]] = {"sgbm": _sgbm}
+def _mccnn(config: DepthConfig) -> DepthBackend:
+    from perception.depth.mccnn import MccnnBackend
+
+    return MccnnBackend(config)
+
+
+DEPTH_BACKENDS: dict[str, Callable[[DepthConfig], DepthBackend]] = {
+    "sgbm": _sgbm,
+    "mccnn": _mccnn,
+}
 
 
 def make_depth_backend(config: DepthConfig) -> DepthBackend:
