@@ -116,7 +116,8 @@ class Coordinator(GraspPhase, TransportPhase, ReleasePhase):
                 {"object": h.object_name, "grasp_frame": h.grasp_frame,
                  "release_frame": h.release_frame}
                 for h in targets.holds
-            ]
+            ],
+            "flipped_frames_unwrapped": dict(events.flips_unwrapped),
         }  # fmt: skip
         options = {
             "q": pc.Q_HOME.tolist(),
@@ -324,8 +325,10 @@ class Coordinator(GraspPhase, TransportPhase, ReleasePhase):
         values = list(holds.values())
         return {
             "ndtw": min(v["ndtw"] for v in values),
+            "ndtw_reachable": min(v["ndtw_reachable"] for v in values),
             "max_deviation_m": max(v["max_deviation_m"] for v in values),
             "altered_fraction": max(v["altered_fraction"] for v in values),
             "max_alteration_m": max(v["max_alteration_m"] for v in values),
+            "max_time_stretch": max((v["time_stretch"] or 0.0) for v in values) or None,
             "holds": holds,
         }

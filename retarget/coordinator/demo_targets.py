@@ -34,6 +34,7 @@ class HoldTargets:
     peak_tilt_rad: float  # the largest tilt of the object while held (a pour)
     dwell: tuple[int, int] | None  # rows of object_path where the held object paused
     dwell_s: float
+    held_s: float = 0.0  # how long the person held the object (grasp to release)
 
 
 @dataclass(frozen=True)
@@ -74,6 +75,7 @@ def demo_targets(
                 peak_tilt_rad=float(np.percentile(tilts, 95)),
                 dwell=dwell,
                 dwell_s=0.0 if dwell is None else (dwell[1] - dwell[0]) / demo.fps,
+                held_s=(hold.release_frame - hold.grasp_frame) / demo.fps,
             )
         )
     return DemoTargets(initial, tuple(holds))

@@ -14,8 +14,11 @@ Two documented rules alter a demonstrated object path before the robot follows i
    and last the pause left out), and ``path_fidelity`` says so.
 
 ``path_fidelity`` compares the executed object path with the demonstrated one: nDTW
-(``retarget.bench.metrics.ndtw``) and the largest deviation, the share of demonstrated poses
-the rules altered and by how much, and the demonstrated vs executed peak tilt.
+(``retarget.metrics.ndtw``) against the demonstration and against its reachable version (the
+rules above applied: what physics allows, so the gap between the two is the rules' share),
+the largest deviation, the share of demonstrated poses the rules altered and by how much, the
+demonstrated vs executed peak tilt, and the time stretch (the robot's carry over the person's,
+the arm being slower than a hand).
 """
 
 from __future__ import annotations
@@ -66,14 +69,16 @@ def reachable_object_path(
 @dataclass(frozen=True)
 class PathFidelity:
     ndtw: float
+    ndtw_reachable: float  # against the demonstrated path after the rules above
     max_deviation_m: float  # the farthest demonstrated point from the executed path
     altered_fraction: float  # of demonstrated poses moved by the rules above
     max_alteration_m: float
     demo_peak_tilt_deg: float
     executed_peak_tilt_deg: float
     followed_demo: bool  # False: the goal-only route carried the object
+    time_stretch: float | None = None  # executed carry duration / demonstrated hold
 
-    def to_dict(self) -> dict[str, float | bool]:
+    def to_dict(self) -> dict[str, float | bool | None]:
         return {k: (round(v, 4) if isinstance(v, float) else v) for k, v in asdict(self).items()}
 
 
@@ -82,16 +87,24 @@ def path_fidelity(
     altered: NDArray[np.float64],
     executed: NDArray[np.float64],
     followed_demo: bool,
+    demonstrated_s: float | None = None,
+    executed_s: float | None = None,
 ) -> PathFidelity:
-    """Object paths ``(N, 7)`` as demonstrated, as altered and ``(M, 7)`` as executed."""
+    """Object paths ``(N, 7)`` as demonstrated, as altered and ``(M, 7)`` as executed, and
+    how long the person held the object and the robot carried it (both or neither)."""
     moved = np.linalg.norm(altered[:, :3] - demonstrated[:, :3], axis=1)
     ref, got = thin(demonstrated[:, :3], FIDELITY_POINTS), thin(executed[:, :3], FIDELITY_POINTS)
+    stretch = None
+    if demonstrated_s and executed_s is not None and demonstrated_s > 0:
+        stretch = float(executed_s / demonstrated_s)
     return PathFidelity(
         ndtw=ndtw(ref, got),
+        ndtw_reachable=ndtw(thin(altered[:, :3], FIDELITY_POINTS), got),
         max_deviation_m=path_deviation_m(ref, got),
         altered_fraction=float(np.mean(moved > 1e-4)),
         max_alteration_m=float(moved.max()),
         demo_peak_tilt_deg=float(np.rad2deg(peak_tilt_rad(demonstrated[:, 3:]))),
         executed_peak_tilt_deg=float(np.rad2deg(peak_tilt_rad(executed[:, 3:]))),
         followed_demo=followed_demo,
+        time_stretch=stretch,
     )

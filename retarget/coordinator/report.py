@@ -105,6 +105,10 @@ class RetargetReport:
                 f"  #{a.number:<2d} {a.phase:<22s} {a.option:<40s} {a.steps:>4d} steps  "
                 f"{a.outcome}{why}"
             )
+        flips = self.events.get("flipped_frames_unwrapped") or {}
+        if flips:
+            turned = ", ".join(f"{n} {k} frame(s)" for n, k in flips.items())
+            lines.append(f"  tracker flips turned back before retargeting: {turned}")
         if self.failure:
             lines.append(f"  failure: {self.failure}")
         return "\n".join(lines)

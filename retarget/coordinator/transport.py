@@ -171,7 +171,8 @@ class TransportPhase(PhaseSteps):
         self._others_still(before, obj, "grasp")
         attempt.stage = "transport"
         self._plans[f"transport {obj}"] = plan
+        carried_s = (len(self._exec.recorder) - mark) * self.env.control_dt
         self._fidelity[attempt.hold] = path_fidelity(
-            demonstrated, path, executed_poses, option.follow_demo
+            demonstrated, path, executed_poses, option.follow_demo, hold.held_s, carried_s
         ).to_dict()
         self._transport_place = place

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Literal
 
 import numpy as np
@@ -14,6 +14,7 @@ from retarget.events.contact import ContactConfig, Hold, find_holds, palm_centre
 from retarget.events.filtering import FilterConfig, filter_demo
 from retarget.events.frames import demo_rate, frames
 from retarget.events.skeleton import repair_skeleton
+from retarget.events.unwrap import unwrap_flips
 
 PhaseKind = Literal["rest", "grasp", "transport", "release"]
 REACH_MPS = 0.08  # the reach starts when the hand moves faster than this ...
@@ -44,6 +45,7 @@ class Events:
     phases: tuple[Phase, ...]
     holds: tuple[Hold, ...]
     cleaned: Demo  # the filtered, skeleton-repaired demonstration the events were read from
+    flips_unwrapped: dict[str, int] = field(default_factory=dict)  # object -> frames turned back
 
 
 def extract_events(
@@ -52,6 +54,7 @@ def extract_events(
     contact_config: ContactConfig | None = None,
 ) -> Events:
     """Phases of ``demo``. Raises ``DemoBridgeError`` when no object is ever grasped."""
+    demo, flips = unwrap_flips(demo)  # a tracker's brief half-turn flips, before smoothing
     cleaned = filter_demo(demo, filter_config)
     keypoints, _ = repair_skeleton(cleaned.hand_keypoints)
     cleaned = replace(cleaned, hand_keypoints=keypoints)
@@ -99,4 +102,4 @@ def extract_events(
         phases.append(
             Phase("release", cursor - 1, end, holds[-1].object_name, None, wrist[cursor - 1 :])
         )
-    return Events(tuple(phases), tuple(holds), cleaned)
+    return Events(tuple(phases), tuple(holds), cleaned, flips)

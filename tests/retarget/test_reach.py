@@ -58,9 +58,13 @@ def test_path_fidelity_of_an_exact_and_of_an_offset_execution() -> None:
     assert exact.altered_fraction == 0.0
     shifted = path.copy()
     shifted[:, 1] += 0.05
-    off = path_fidelity(path, shifted, shifted, True)
+    off = path_fidelity(path, shifted, shifted, True, demonstrated_s=2.0, executed_s=5.0)
     assert off.max_deviation_m == pytest.approx(0.05)
     assert off.ndtw < 0.5 and off.altered_fraction == 1.0
+    # the rules moved every pose and the robot followed what they made: all physics, no choice
+    assert off.ndtw_reachable == pytest.approx(1.0)
+    assert off.time_stretch == pytest.approx(2.5)
+    assert exact.time_stretch is None  # no durations given
 
 
 def test_auto_placement_faces_the_demonstrated_paths_from_the_table_edge() -> None:

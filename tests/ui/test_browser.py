@@ -176,7 +176,9 @@ def test_pages_review_prompt_rerun_and_export_in_a_real_browser(
     assert page.evaluate("document.querySelector('#rollout').videoWidth") > 0
     assert page.locator("#stages span.reached").count() == 4
     assert page.inner_text("#stage") == "place"
-    assert "ndtw" in page.inner_text("#fidelity") and "total" in page.inner_text("#timings")
+    fidelity = page.inner_text("#fidelity")
+    assert "nDTW against the demonstration" in fidelity and "largest deviation (m)" in fidelity
+    assert "total" in page.inner_text("#timings")
     assert page.locator("#attempt-tree .s-committed").count() >= 3
     video = "document.querySelector('#rollout')"
     page.evaluate(f"{video}.pause(); {video}.currentTime = 0.45 * {video}.duration")

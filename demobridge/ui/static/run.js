@@ -74,12 +74,27 @@ function table(rows) {
   return el("table", {}, rows.map(([k, v]) => el("tr", {}, el("th", {}, k), el("td", {}, v))));
 }
 
+// The report's path-fidelity keys (retarget/coordinator/reach.py) in words; unknown keys show as they are.
+const FIDELITY_LABELS = {
+  ndtw: "nDTW against the demonstration",
+  ndtw_reachable: "nDTW against its reachable version",
+  max_deviation_m: "largest deviation (m)",
+  altered_fraction: "share of poses the reach rules moved",
+  max_alteration_m: "largest move by the reach rules (m)",
+  max_time_stretch: "largest time stretch (robot / person)",
+  time_stretch: "time stretch (robot / person)",
+  demo_peak_tilt_deg: "demonstrated peak tilt (deg)",
+  executed_peak_tilt_deg: "executed peak tilt (deg)",
+  followed_demo: "followed the demonstrated path",
+};
+const label = (key) => FIDELITY_LABELS[key] || key;
+
 function numbersCard(run, report) {
   const fidelity = (report && report.path_fidelity) || {};
   const times = (report && report.times_s) || run.times || {};
-  const top = Object.entries(fidelity).filter(([, v]) => typeof v !== "object").map(([k, v]) => [k, DB.num(v, 4)]);
+  const top = Object.entries(fidelity).filter(([, v]) => v === null || typeof v !== "object").map(([k, v]) => [label(k), v === null ? "n/a" : DB.num(v, 4)]);
   const holds = Object.entries(fidelity.holds || {}).map(([k, h]) =>
-    [`hold ${k}`, Object.entries(h).map(([a, b]) => `${a} ${typeof b === "number" ? DB.num(b, 3) : b}`).join(" · ")]);
+    [`hold ${k}`, Object.entries(h).map(([a, b]) => `${label(a)}: ${typeof b === "number" ? DB.num(b, 3) : b === null ? "n/a" : b ? "yes" : "no"}`).join(" · ")]);
   return el("div", { class: "card" },
     el("h2", {}, "Path fidelity"), top.length ? el("div", { id: "fidelity" }, table([...top, ...holds])) : el("p", { class: "muted" }, "none (nothing was carried)"),
     el("h2", { style: "margin-top:10px" }, "Timings (s)"), el("div", { id: "timings" }, table(Object.entries(times).map(([k, v]) => [k, DB.num(v, 3)]))));
