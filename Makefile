@@ -24,7 +24,7 @@ $(DEMO_STAMP): pyproject.toml constraints.txt scripts/install_system_deps.sh
 
 $(STAMP): $(DEMO_STAMP) scripts/hands_requirements.txt scripts/setup_hands_venv.sh
 	scripts/install_system_deps.sh
-	$(PY) -m pip install -q -c constraints.txt -e '.[dev,lerobot,fast,ray,ui,docs]'
+	$(PY) -m pip install -q -c constraints.txt -e '.[dev,lerobot,fast,ray,ui,docs,stereo]'
 	scripts/setup_hands_venv.sh $(PYTHON)
 	touch $(STAMP)
 
@@ -41,8 +41,10 @@ lint: $(STAMP)
 test-fast: $(STAMP)
 	$(PY) -m pytest -q -n 2
 
+# The slow suite on two workers; tests that share a rendered recording or a Ray cluster stay on
+# one worker (their xdist_group), so they never run beside each other.
 test-slow: $(STAMP)
-	$(PY) -m pytest -q -m slow
+	$(PY) -m pytest -q -m slow -n 2 --dist loadgroup
 
 # The docs site (mkdocs.yml, docs/) into site/, in strict mode: a broken link, anchor or API
 # reference fails it. Installs the docs extra into .venv when mkdocs is missing.

@@ -60,6 +60,7 @@ def _check_exactly_once(project: Path, demos: int) -> None:
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("ray")
 def test_killing_the_driver_at_random_moments(tmp_path: Path) -> None:
     rng = random.Random(11)
     project = tmp_path / "project"
@@ -86,6 +87,7 @@ def _ray_workers() -> list[psutil.Process]:
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("ray")
 def test_killing_a_ray_worker_at_random_moments(tmp_path: Path) -> None:
     rng = random.Random(12)
     project = tmp_path / "project"

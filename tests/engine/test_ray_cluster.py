@@ -40,6 +40,7 @@ def _summary(results) -> dict[int, tuple[bool, str | None, int]]:
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("ray")
 def test_ray_workers_give_the_in_process_outcomes_and_keep_one_service_per_scene() -> None:
     from demobridge.engine.ray_pool import RayPool
 
@@ -68,6 +69,7 @@ def _free_port() -> int:
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("ray")
 def test_a_two_node_ray_cluster_on_this_machine(tmp_path: Path) -> None:
     port = _free_port()
     address = f"127.0.0.1:{port}"
@@ -103,6 +105,7 @@ def test_a_two_node_ray_cluster_on_this_machine(tmp_path: Path) -> None:
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("ray")
 def test_bench_tasks_on_workers_gives_the_serial_table() -> None:
     from demobridge.engine.bench_jobs import run_task_bench_parallel
     from retarget.bench.tasks import run_task_bench
