@@ -1,6 +1,6 @@
 # Two entry points do all the set-up on a fresh machine:
 #   make demo   -- the main job on the bundled stereo recording: perceive, retarget, LeRobot export
-#                  (installs only what it needs: the core, the lerobot and fast extras)
+#                  (installs only what it needs: the core, LeRobot's dataset writer, numba)
 #   make test   -- lint, type-check, the docs site (strict), the fast suite, then the slow suite
 PYTHON := $(shell scripts/find_python.sh)
 VENV := .venv
@@ -18,7 +18,7 @@ $(DEMO_STAMP): pyproject.toml constraints.txt scripts/install_system_deps.sh
 	scripts/install_system_deps.sh --demo
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -c constraints.txt -e '.[lerobot,fast]'
+	$(PY) -m pip install -q -c constraints.txt -e '.[dataset,fast]'
 	$(PY) -m retarget.planner.warm
 	touch $(DEMO_STAMP)
 
