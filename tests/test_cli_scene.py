@@ -44,7 +44,13 @@ def test_scene_retarget_json_run_folder_and_export(tmp_path, scene_and_demo, cap
     assert out["success"] and out["stage"] == "place"
     assert [h["object"] for h in out["holds"]] == ["mug"] and out["holds"][0]["stage"] == "place"
     assert out["attempts"] >= 3 and out["times_s"]["total"] > 0
-    assert 0 < out["path_fidelity"]["ndtw"] <= 1
+    fidelity = out["path_fidelity"]
+    assert 0 < fidelity["ndtw"] <= 1 and 0 < fidelity["ndtw_reachable"] <= 1
+    hold = fidelity["holds"]["0"]
+    assert hold["time_stretch"] > 0
+    # the deviation splits into the planner's (off its reference) and the controller's (off
+    # the plan); the controller tracks its plan within a centimetre
+    assert hold["planner_deviation_m"] >= 0 and 0 <= hold["execution_deviation_m"] < 0.01
     assert out["robot_base"]["mode"] == "auto"
     saved = load_scene(run / "scene.yaml")  # the chosen base is in the saved scene
     assert saved.robot.T_world_base.position.tolist() == pytest.approx(

@@ -330,5 +330,7 @@ class Coordinator(GraspPhase, TransportPhase, ReleasePhase):
             "altered_fraction": max(v["altered_fraction"] for v in values),
             "max_alteration_m": max(v["max_alteration_m"] for v in values),
             "max_time_stretch": max((v["time_stretch"] or 0.0) for v in values) or None,
+            "max_planner_deviation_m": max(v["planner_deviation_m"] for v in values),
+            "max_execution_deviation_m": max(v["execution_deviation_m"] for v in values),
             "holds": holds,
         }

@@ -104,6 +104,7 @@ class TransportPhase(PhaseSteps):
             legs = [(path[: d0 + 1], pause, hold.dwell_s), (path[d1:], preplace, 0.0)]
         mark = len(self._exec.recorder)
         reference_points = []
+        planned_points = []  # the plans' grasp-point paths: what the planner made of them
         for leg_path, leg_goal, pause_s in legs:
             obj_reference = warp_path(leg_path, view.object_pose(obj), leg_goal)
             # Compared at the grasp point: a long object's origin swings with any small
@@ -132,6 +133,7 @@ class TransportPhase(PhaseSteps):
             except PlanningFailed as exc:
                 self._failed_legs.add(goal_key if exc.stage == "seat_ik" else key)
                 raise
+            planned_points.append(self.planner.robot.tcp(plan.q)[0][:, :3, 3])
             self._exec.incident = None
             self._exec.follow(plan, "transport", watch=lambda: self._contact_incident(obj))
             if self._exec.incident:
@@ -172,7 +174,15 @@ class TransportPhase(PhaseSteps):
         attempt.stage = "transport"
         self._plans[f"transport {obj}"] = plan
         carried_s = (len(self._exec.recorder) - mark) * self.env.control_dt
-        self._fidelity[attempt.hold] = path_fidelity(
+        fidelity = path_fidelity(
             demonstrated, path, executed_poses, option.follow_demo, hold.held_s, carried_s
         ).to_dict()
+        planned = np.concatenate(planned_points)
+        # the deviation by cause: the planner left the reference (collision, joint limits,
+        # tilt, or a goal-only route), the controller left the plan (lag, or the object slid)
+        fidelity["planner_deviation_m"] = round(
+            path_deviation_m(np.concatenate(reference_points), planned), 4
+        )
+        fidelity["execution_deviation_m"] = round(path_deviation_m(planned, executed), 4)
+        self._fidelity[attempt.hold] = fidelity
         self._transport_place = place

@@ -86,6 +86,10 @@ const FIDELITY_LABELS = {
   demo_peak_tilt_deg: "demonstrated peak tilt (deg)",
   executed_peak_tilt_deg: "executed peak tilt (deg)",
   followed_demo: "followed the demonstrated path",
+  planner_deviation_m: "planner's deviation from its reference (m)",
+  max_planner_deviation_m: "largest planner deviation from the reference (m)",
+  execution_deviation_m: "execution's deviation from the plan (m)",
+  max_execution_deviation_m: "largest execution deviation from the plan (m)",
 };
 const label = (key) => FIDELITY_LABELS[key] || key;
 
