@@ -1,5 +1,5 @@
 import sys
 
-from demobridge.cli import main
+from demobridge.entry import run
 
-sys.exit(main())
+sys.exit(run())

@@ -12,6 +12,7 @@ from pathlib import Path
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 from demobridge import args as A
+from demobridge.interrupt import INTERRUPTED
 from demobridge_env.errors import DemoBridgeError
 
 
@@ -313,7 +314,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"demobridge: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print("demobridge: interrupted (files already written are complete)", file=sys.stderr)
+        print(INTERRUPTED, file=sys.stderr)
         return 130
 
 

@@ -173,3 +173,22 @@ def test_confine_paths_refuses_a_mesh_outside_the_scene_folder(tmp_path, capsys)
     err = capsys.readouterr().err
     assert code == 2 and "outside the scene's folder" in err
     assert not run.exists()
+
+
+def test_ctrl_c_while_the_command_is_still_importing_is_one_line_and_130(monkeypatch, capsys):
+    """On a cold start the imports take seconds; an interrupt there is caught too."""
+    import builtins
+
+    from demobridge import entry
+
+    real_import = builtins.__import__
+
+    def interrupted(name, *args, **kwargs):
+        if name == "demobridge.cli":
+            raise KeyboardInterrupt
+        return real_import(name, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "__import__", interrupted)
+    assert entry.run() == 130
+    err = capsys.readouterr().err
+    assert err.strip() == "demobridge: interrupted (files already written are complete)"
