@@ -23,9 +23,9 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-import yaml
 from numpy.typing import NDArray
 
+from demobridge_env.yaml_safe import parse_yaml, read_text, shorten
 from perception.errors import CalibrationError
 
 _REQUIRED = ("K1", "D1", "K2", "D2", "R", "T")
@@ -100,13 +100,11 @@ def _read_opencv(path: Path) -> dict[str, object]:
 def _read_raw(path: Path) -> dict[str, object]:
     if not path.is_file():
         raise CalibrationError(f"{path}: no such calibration file")
-    text = path.read_text(errors="replace")
+    # bounded: at most max_config_file_bytes, no alias bombs, no deep nesting
+    text = read_text(path, "max_config_file_bytes", "a calibration file", CalibrationError)
     if text.lstrip().startswith(("%YAML", "<?xml", "<opencv_storage")):
         return _read_opencv(path)
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise CalibrationError(f"{path}: not valid YAML ({str(exc).splitlines()[0]})") from None
+    data = parse_yaml(text, str(path), CalibrationError)
     if not isinstance(data, dict):
         raise CalibrationError(f"{path}: expected a mapping of calibration keys")
     return data
@@ -116,9 +114,21 @@ def _matrix(data: dict[str, object], key: str, shape: tuple[int, ...], problems:
     try:
         arr = np.asarray(data[key], dtype=np.float64)
         return arr.reshape(shape) if shape != (-1,) else arr.reshape(-1)
-    except (ValueError, TypeError):
-        problems.append(f"{key}: expected {shape} numbers, got {np.shape(np.asarray(data[key]))}")
+    except (ValueError, TypeError, OverflowError):
+        problems.append(f"{key}: expected {shape} numbers, got {shorten(data[key])}")
         return None
+
+
+def _size(raw: object, problems: list[str]) -> tuple[int, int] | None:
+    """(width, height) from two whole, finite pixel counts, else a problem."""
+    try:
+        arr = np.asarray(raw, dtype=np.float64).reshape(-1)
+    except (ValueError, TypeError, OverflowError):
+        arr = np.zeros(0)
+    if arr.shape != (2,) or not np.isfinite(arr).all() or np.any(arr != np.round(arr)):
+        problems.append(f"size must be [width, height] in whole pixels, got {shorten(raw)}")
+        return None
+    return int(arr[0]), int(arr[1])
 
 
 def load_calibration(path: str | Path) -> StereoCalibration:
@@ -128,10 +138,13 @@ def load_calibration(path: str | Path) -> StereoCalibration:
     data = {("K" + k[1:] if k in ("M1", "M2") else k): v for k, v in data.items()}
     problems: list[str] = []
     if all(k in data for k in _RECTIFIED):
-        vals = {k: float(np.asarray(data[k], dtype=np.float64).reshape(-1)[0]) for k in _RECTIFIED}
-        size = (int(vals["image_width"]), int(vals["image_height"]))
+        vals = {k: _matrix(data, k, (1,), problems) for k in _RECTIFIED}
+        size = _size([data["image_width"], data["image_height"]], problems)
+        if problems or size is None:
+            raise CalibrationError(f"{path}: " + "; ".join(problems))
+        v = {k: float(a[0]) for k, a in vals.items() if a is not None}
         calib = StereoCalibration.rectified(
-            vals["focal_px"], vals["cx_px"], vals["cy_px"], vals["baseline_m"], size
+            v["focal_px"], v["cx_px"], v["cy_px"], v["baseline_m"], size
         )
     else:
         missing = [k for k in _REQUIRED if k not in data]
@@ -147,12 +160,12 @@ def load_calibration(path: str | Path) -> StereoCalibration:
         R = _matrix(data, "R", (3, 3), problems)
         T = _matrix(data, "T", (3,), problems)
         raw_size = data["size"] if "size" in data else [data["image_width"], data["image_height"]]
-        size_arr = np.asarray(raw_size, dtype=np.float64).reshape(-1)
+        size = _size(raw_size, problems)
         if problems or K1 is None or K2 is None or D1 is None or D2 is None or R is None:
             raise CalibrationError(f"{path}: " + "; ".join(problems))
-        if T is None or size_arr.shape != (2,):
-            raise CalibrationError(f"{path}: size must be [width, height]")
-        calib = StereoCalibration(K1, D1, K2, D2, R, T, (int(size_arr[0]), int(size_arr[1])))
+        if T is None or size is None:
+            raise CalibrationError(f"{path}: T must be 3 numbers and size [width, height]")
+        calib = StereoCalibration(K1, D1, K2, D2, R, T, size)
     _check(calib, path)
     return calib
 

@@ -28,9 +28,9 @@ from typing import Any
 
 import cv2
 import numpy as np
-import yaml
 from numpy.typing import NDArray
 
+from demobridge_env.yaml_safe import parse_yaml, read_text
 from perception.errors import CalibrationError, RecordingError
 from perception.recording import VIDEO_EXTENSIONS, View, image_paths, open_view
 
@@ -70,9 +70,13 @@ def _number(data: dict[str, Any], key: str, problems: list[str]) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         problems.append(f"{key}: expected a number, got {value!r}"[:120])
         return math.nan
-    if not math.isfinite(value):
-        problems.append(f"{key}: expected a finite number, got {value}")
-    return float(value)
+    try:
+        number = float(value)
+    except OverflowError:  # an integer too large for a float
+        number = math.inf
+    if not math.isfinite(number):
+        problems.append(f"{key}: expected a finite number, got {str(value)[:40]}")
+    return number
 
 
 def load_intrinsics(path: str | Path) -> Intrinsics:
@@ -80,10 +84,9 @@ def load_intrinsics(path: str | Path) -> Intrinsics:
     path = Path(path)
     if not path.is_file():
         raise CalibrationError(f"{path}: no such intrinsics file")
-    try:
-        data = yaml.safe_load(path.read_text(errors="replace"))
-    except yaml.YAMLError as exc:
-        raise CalibrationError(f"{path}: not valid YAML ({str(exc).splitlines()[0]})") from None
+    # bounded: at most max_config_file_bytes, no alias bombs, no deep nesting
+    text = read_text(path, "max_config_file_bytes", "an intrinsics file", CalibrationError)
+    data = parse_yaml(text, str(path), CalibrationError)
     valid = ", ".join((*INTRINSICS_KEYS, *OPTIONAL_KEYS))
     if not isinstance(data, dict):
         raise CalibrationError(f"{path}: expected a mapping of intrinsics keys ({valid})")
@@ -108,7 +111,7 @@ def load_intrinsics(path: str | Path) -> Intrinsics:
     if "D" in data:
         try:
             D = np.asarray(data["D"], dtype=np.float64).reshape(-1)
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):
             D = np.zeros(0)
         if len(D) not in DISTORTION_LENGTHS or not np.isfinite(D).all():
             problems.append(

@@ -43,7 +43,8 @@ FLAGS = (
     "--reference-frame", "--board", "--square-mm", "--store", "--port", "--host",
     "--max-upload-mb", "--parallel", "--workers", "--ray-address", "--variants",
     "--move-support", "--distractors", "--distractor-meshes", "--yaw-deg", "--status",
-    "--undo", "--name", "--planner-config", "--coordinator-config",
+    "--undo", "--name", "--planner-config", "--coordinator-config", "--rgb", "--depth",
+    "--intrinsics", "--synthetic",
 )  # fmt: skip
 REPO = Path(__file__).resolve().parents[2]
 VALUES = (
