@@ -12,20 +12,21 @@ export PYOPENGL_PLATFORM ?= egl
 
 .PHONY: setup demo test test-fast test-slow lint docs bench fuzz clean
 
-# What the demo needs; then numba's on-disk cache of the planner kernels, so that the first
-# retarget does not compile them.
+# What the demo needs (the demo compiles the planner's kernels itself, beside perception).
 $(DEMO_STAMP): pyproject.toml constraints.txt scripts/install_system_deps.sh
 	scripts/install_system_deps.sh --demo
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q -c constraints.txt -e '.[dataset,fast]'
-	$(PY) -m retarget.planner.warm
 	touch $(DEMO_STAMP)
 
+# Everything; then numba's on-disk cache of the planner kernels, so that the first retarget
+# does not compile them.
 $(STAMP): $(DEMO_STAMP) scripts/hands_requirements.txt scripts/setup_hands_venv.sh
 	scripts/install_system_deps.sh
+	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q -c constraints.txt -e '.[dev,lerobot,fast,ray,ui,docs,stereo]'
 	scripts/setup_hands_venv.sh $(PYTHON)
+	$(PY) -m retarget.planner.warm
 	touch $(STAMP)
 
 setup: $(STAMP)

@@ -7,7 +7,10 @@ Three stages, each printed as it finishes:
    demo file;
 2. **retarget** that demo in the scene's env (``--place-robot auto``) into a rollout the
    simulator executed and checked;
-3. **export** the rollout as a LeRobot dataset (with the ``lerobot`` extra).
+3. **export** the rollout as a LeRobot dataset (with the ``dataset`` or ``lerobot`` extra).
+
+The planner's numba kernels compile into numba's on-disk cache in a second process while the
+recording is perceived (``python -m retarget.planner.warm``), so the retarget finds them ready.
 
 The recording is rendered by the project (``scripts/make_demo_recording.py``) and carries the
 2D hand keypoints of its hand, which the synthetic hand backend reads in place of MediaPipe:
@@ -19,6 +22,8 @@ from __future__ import annotations
 
 import importlib.util
 import shutil
+import subprocess
+import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
@@ -30,6 +35,7 @@ from demobridge_env.paths import assets_dir
 
 RECORDING = "recordings/mug_lift"
 REPO_ID = "demobridge/mug_lift_demo"
+WARM_TIMEOUT_S = 300.0
 CAMERAS = ("stereo_left",)  # the recording camera's left view, placed by perceive
 
 
@@ -78,6 +84,15 @@ def _perceive(rec: Path, out: Path, progress: Callable[[str, int], Callable[[], 
     return report
 
 
+def _start_warm() -> subprocess.Popen[bytes] | None:
+    """``python -m retarget.planner.warm`` in its own process (numba's on-disk cache), or None
+    without numba. A cache already built makes it a second's work."""
+    if importlib.util.find_spec("numba") is None:
+        return None
+    cmd = [sys.executable, "-m", "retarget.planner.warm"]
+    return subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+
 def run_recording_demo(
     out_dir: Path,
     seed: int = 0,
@@ -98,6 +113,7 @@ def run_recording_demo(
 
     start = time.perf_counter()
     perceived = out_dir / "perceived"
+    warm = _start_warm()  # the planner's kernels compile beside perception, not after it
     report = _perceive(rec, perceived, progress or (lambda stage, total: lambda: None))
     objects = ", ".join(
         f"{n} tracked in {100 * o['valid_rate']:.0f}% of frames"
@@ -115,6 +131,11 @@ def run_recording_demo(
         echo(f"    note: {note}")
 
     start = time.perf_counter()
+    if warm is not None:
+        try:
+            warm.wait(timeout=WARM_TIMEOUT_S)
+        except subprocess.TimeoutExpired:
+            warm.kill()  # the retarget compiles what it needs itself
     run_dir = out_dir / "run"
     retarget, files = run_retarget_scene(
         perceived / "scene.yaml", perceived / "demo.npz", run_dir, seed, place_robot="auto"
