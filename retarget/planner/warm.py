@@ -1,8 +1,9 @@
 """Compile the planner's numba kernels into numba's on-disk cache, ahead of the first plan.
 
-``python -m retarget.planner.warm`` (run by ``make setup`` and ``make demo``'s set-up) plans a
-few small problems that reach every kernel: the clearance checks, the routing edge checks, the
-refinement's active set and the between-knots certificate, with and without a held object.
+``python -m retarget.planner.warm`` (run by ``make setup``, and by ``demobridge demo`` beside
+perception) plans a few small problems that reach every kernel: the clearance checks, the
+routing edge checks, the refinement's active set and the between-knots certificate, with and
+without a held object.
 Numba then loads the compiled kernels from ``__pycache__`` instead of compiling them in the
 user's first retarget. Without numba (the ``fast`` extra) there is nothing to compile.
 """
