@@ -93,3 +93,18 @@ class Pose:
         """Map ``(N, 3)`` points from this pose's child frame to its parent frame."""
         pts = np.asarray(points, dtype=np.float64)
         return pts @ self.rotation_matrix().T + self.position
+
+
+def quat_mul(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Hamilton products of ``(..., 4)`` wxyz quaternions."""
+    aw, ax, ay, az = np.moveaxis(a, -1, 0)
+    bw, bx, by, bz = np.moveaxis(b, -1, 0)
+    return np.stack(
+        [
+            aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+        ],
+        axis=-1,
+    )

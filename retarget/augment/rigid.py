@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from demobridge_env.pose import Pose
+from demobridge_env.pose import Pose, quat_mul
 from retarget.planner import quat_to_matrix
 
 IDENTITY_QUAT = np.array([1.0, 0.0, 0.0, 0.0])
@@ -61,21 +61,6 @@ class RigidTrack:
         out[:, :3] = self.apply_points(poses[:, :3])
         out[:, 3:] = quat_mul(self.quat, poses[:, 3:])
         return out
-
-
-def quat_mul(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Hamilton products of ``(..., 4)`` wxyz quaternions."""
-    aw, ax, ay, az = np.moveaxis(a, -1, 0)
-    bw, bx, by, bz = np.moveaxis(b, -1, 0)
-    return np.stack(
-        [
-            aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-        ],
-        axis=-1,
-    )
 
 
 def slerp(a: NDArray[np.float64], b: NDArray[np.float64], w: NDArray[np.float64]

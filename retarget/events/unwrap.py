@@ -23,25 +23,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from demobridge_env.demo import Demo
+from demobridge_env.pose import quat_mul
 from retarget.events.frames import demo_rate
 
 MAX_FLIP_S = 2.0  # a flip that comes back later than this is taken for two real turns
 HALF_TURN_Z = np.array([0.0, 0.0, 0.0, 1.0])  # wxyz: pi about the object's own z (up) axis
-
-
-def _mul(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Hamilton product of wxyz quaternions, row by row."""
-    w1, x1, y1, z1 = np.moveaxis(a, -1, 0)
-    w2, x2, y2, z2 = np.moveaxis(b, -1, 0)
-    return np.stack(
-        [
-            w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
-            w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
-            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
-        ],
-        axis=-1,
-    )
 
 
 def flip_labels(
@@ -53,7 +39,7 @@ def flip_labels(
     if len(frames) < 3:
         return out
     q = quat[frames] / np.linalg.norm(quat[frames], axis=1, keepdims=True)
-    options = np.stack([q, _mul(q, HALF_TURN_Z)], axis=1)  # (K, 2, 4)
+    options = np.stack([q, quat_mul(q, HALF_TURN_Z)], axis=1)  # (K, 2, 4)
     per_frame = 2.0 * np.pi / max(max_flip_s * fps, 1.0)
     # step[k, a, b]: the rotation from option a at frame k to option b at frame k + 1
     dots = np.abs(np.einsum("kai,kbi->kab", options[:-1], options[1:]))
@@ -83,7 +69,7 @@ def unwrap_flips(demo: Demo, max_flip_s: float = MAX_FLIP_S) -> tuple[Demo, dict
             poses[name] = pose
             continue
         fixed = pose.copy()
-        fixed[turn, 3:] = _mul(pose[turn, 3:], HALF_TURN_Z)
+        fixed[turn, 3:] = quat_mul(pose[turn, 3:], HALF_TURN_Z)
         poses[name] = fixed
         changed[name] = int(turn.sum())
     return replace(demo, object_poses=poses), changed

@@ -10,8 +10,9 @@ import numpy as np
 import pytest
 
 from demobridge_env.demo import Demo
+from demobridge_env.pose import quat_mul
 from retarget.events.phases import extract_events
-from retarget.events.unwrap import HALF_TURN_Z, MAX_FLIP_S, _mul, unwrap_flips
+from retarget.events.unwrap import HALF_TURN_Z, MAX_FLIP_S, unwrap_flips
 from tasks.synthetic.noise import NoiseModel, apply_noise_with_events
 from tasks.synthetic.patterns import pattern_demo
 
@@ -25,7 +26,7 @@ def _angles_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 def _with_flip(demo: Demo, name: str, a: int, b: int) -> Demo:
     pose = demo.object_poses[name].copy()
-    pose[a : b + 1, 3:] = _mul(pose[a : b + 1, 3:], HALF_TURN_Z)
+    pose[a : b + 1, 3:] = quat_mul(pose[a : b + 1, 3:], HALF_TURN_Z)
     return replace(demo, object_poses={**demo.object_poses, name: pose})
 
 
