@@ -19,6 +19,7 @@ import numpy as np
 from retarget.events.evaluate import parse_seeds
 from retarget.events.filtering import filter_demo
 from retarget.events.unwrap import unwrap_flips
+from tasks.poses import quat_angle
 from tasks.synthetic.noise import NoiseModel, apply_noise_with_events
 from tasks.synthetic.patterns import pattern_demo
 
@@ -26,7 +27,7 @@ PATTERNS = ("hand_rests", "tilt130", "regrasp", "two_objects", "touchdowns")
 
 
 def _deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    return np.rad2deg(2.0 * np.arccos(np.clip(np.abs(np.sum(a * b, axis=1)), 0.0, 1.0)))
+    return np.rad2deg(quat_angle(a, b))
 
 
 def run(pattern: str, seeds: list[int], rate: float) -> dict[str, float]:

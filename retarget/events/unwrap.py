@@ -25,6 +25,7 @@ from numpy.typing import NDArray
 from demobridge_env.demo import Demo
 from demobridge_env.pose import quat_mul
 from retarget.events.frames import demo_rate
+from tasks.poses import quat_angle
 
 MAX_FLIP_S = 2.0  # a flip that comes back later than this is taken for two real turns
 HALF_TURN_Z = np.array([0.0, 0.0, 0.0, 1.0])  # wxyz: pi about the object's own z (up) axis
@@ -42,8 +43,7 @@ def flip_labels(
     options = np.stack([q, quat_mul(q, HALF_TURN_Z)], axis=1)  # (K, 2, 4)
     per_frame = 2.0 * np.pi / max(max_flip_s * fps, 1.0)
     # step[k, a, b]: the rotation from option a at frame k to option b at frame k + 1
-    dots = np.abs(np.einsum("kai,kbi->kab", options[:-1], options[1:]))
-    step = 2.0 * np.arccos(np.clip(dots, 0.0, 1.0))
+    step = quat_angle(options[:-1, :, None], options[1:, None, :])
     cost = np.array([0.0, per_frame])
     back = np.zeros((len(q), 2), dtype=np.intp)
     for k in range(1, len(q)):
