@@ -77,6 +77,7 @@ def augment(args: argparse.Namespace, store: Store | None) -> dict[str, Any]:
             distractors=args.distractors,
             distractor_meshes=tuple(args.distractor_meshes or ()),
             yaw_range_rad=(-np.deg2rad(args.yaw_deg), np.deg2rad(args.yaw_deg)),
+            match_env=getattr(args, "match_env", False),
         )
         augmenter = Augmenter(str(spec) if spec else name, source, options)
         stem = Path(demo_path).stem
@@ -250,6 +251,12 @@ def register(sub: Any, add_batch_args: Any) -> None:
     p.add_argument("--distractors", type=A.nonnegative_count, default=0)
     p.add_argument("--distractor-meshes", type=A.in_file, nargs="+", default=None)
     p.add_argument("--yaw-deg", type=float, default=180.0, help="turn objects by up to this")
+    p.add_argument(
+        "--match-env",
+        action="store_true",
+        help="draw the objects' start poses from the task env's own reset distribution "
+        "(the states a policy is evaluated in) instead of the whole reachable table",
+    )
     p.add_argument("--json", action="store_true")
     add_batch_args(p)
     p.set_defaults(func=_cmd_augment)

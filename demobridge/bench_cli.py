@@ -172,6 +172,9 @@ def _cmd_bench_demos(args: argparse.Namespace) -> int:
 def register(sub: Any) -> None:
     bench = sub.add_parser("bench", help="benchmarks")
     bench_sub = bench.add_subparsers(dest="bench", required=True)
+    from demobridge.policy.cli import add_parser as add_policy_parser
+
+    add_policy_parser(bench_sub)
     benv = bench_sub.add_parser("env", help="env.step overhead vs raw mj_step, render frames/s")
     benv.add_argument("--env-id", type=A.env_id, default="demobridge/MugOnPlate-v0")
     benv.add_argument("--steps", type=A.count, default=400, help="env steps per repeat")

@@ -38,6 +38,10 @@ class AugmentOptions:
     - ``max_azimuth_rad``: spots lie within this angle of the robot's forward axis.
     - ``reach_margin_m``: the reachable annulus is shrunk by this at both edges.
     - ``max_tries``: placements tried per variant before ``PlacementError``.
+    - ``match_env``: draw the start poses from the built-in task's own reset distribution
+      (``Task.sample_initial_poses``) instead of the reachable region, and move exactly the
+      objects the env randomises. The variants then cover the states a policy meets in
+      ``env.reset()``; ``yaw_range_rad``, ``objects`` and ``move_support`` do not apply.
     - ``approach_m``: the last part of a reach within this distance of the grasp keeps its pose
       relative to the object, as it was demonstrated (the approach).
     - ``settle_m``: a held object within this horizontal distance of where it was picked up
@@ -56,6 +60,7 @@ class AugmentOptions:
     max_azimuth_rad: float = np.pi / 2
     reach_margin_m: float = 0.0
     max_tries: int = 200
+    match_env: bool = False
     approach_m: float = 0.10
     settle_m: float = 0.02
 

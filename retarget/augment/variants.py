@@ -34,6 +34,7 @@ from demobridge_env.pose import Pose
 from demobridge_env.scene.edits import edit_scene
 from demobridge_env.scene.spec import ObjectSpec, SceneSpec
 from demobridge_env.scene.writer import scene_to_dict
+from demobridge_env.task import Task
 from retarget.augment.distractors import distractor_kinds, distractor_name
 from retarget.augment.footprint import object_extent
 from retarget.augment.keepout import gripper_corridor, set_down_spots
@@ -47,6 +48,7 @@ from retarget.augment.segments import segment_holds
 from retarget.augment.transfer import Transfer, apply_transfer, plan_transfer
 from retarget.coordinator.demo_targets import initial_object_poses
 from retarget.events.phases import extract_events
+from tasks.registry import TASK_ENV_IDS, make_task
 
 ON_TABLE_M = 0.02  # an object starting this near the table top stands on it
 
@@ -88,8 +90,11 @@ class Augmenter:
             self.events, self.extents, approach_m=options.approach_m, settle_m=options.settle_m
         )
         self.start = self._start_poses()
-        self.moving = self._moving()
-        self.regions = {n: self._region(self.extents[n]) for n in self.moving}
+        self.env_task = self._env_task() if options.match_env else None
+        self.moving = self._env_moving() if self.env_task is not None else self._moving()
+        self.regions = {
+            n: self._region(self.extents[n]) for n in self.moving if self.env_task is None
+        }
         self.reserved = set_down_spots(self.events.cleaned, self.segments, self.extents)
         self.kinds = (
             distractor_kinds(spec, options.distractor_meshes) if options.distractors else ()
@@ -128,7 +133,15 @@ class Augmenter:
             if n not in self.moving
         ]
         new: dict[str, Pose] = {}
+        env_poses = self.env_task.sample_initial_poses(rng) if self.env_task else {}
         for name in self.moving:
+            if name in env_poses:  # the env's own reset distribution (match_env)
+                drawn = env_poses[name]
+                new[name] = Pose(
+                    np.array([*drawn.position[:2], self._standing_z(name)]), drawn.quat_wxyz
+                )
+                placed.append(Footprint(name, drawn.position[:2], self.extents[name].radius_m))
+                continue
             others = placed + [r for r in self.reserved if r.name != name]
             xy = free_spot(rng, self.regions[name], self.extents[name].radius_m, others, gap)
             if xy is None:
@@ -223,6 +236,27 @@ class Augmenter:
         tracked = tuple(n for n in self.specs if n in self.demo.object_poses)
         start = initial_object_poses(self.events.cleaned, tracked, first)
         return {n: start.get(n, o.T_world_object) for n, o in self.specs.items()}
+
+    def _env_task(self) -> Task:
+        if self.source.task is None:
+            raise AugmentError(
+                "match_env draws from a built-in task's reset distribution, and "
+                f"{self.source.spec.name!r} is a scene spec (its env does not randomise the "
+                f"objects); use it with a task: {', '.join(TASK_ENV_IDS)}"
+            )
+        return make_task(self.source.task)
+
+    def _env_moving(self) -> tuple[str, ...]:
+        """The objects the task's env randomises at reset, which the demo must track."""
+        assert self.env_task is not None
+        names = tuple(self.env_task.sample_initial_poses(np.random.default_rng(0)))
+        untracked = [n for n in names if n not in self.demo.object_poses]
+        if untracked:
+            raise AugmentError(
+                f"match_env: the env randomises {untracked}, which the demo does not track; "
+                f"tracked objects: {', '.join(self.demo.object_poses)}"
+            )
+        return names
 
     def _moving(self) -> tuple[str, ...]:
         opts = self.options

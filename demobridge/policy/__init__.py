@@ -1,0 +1,1 @@
+"""Policy learning on DemoBridge datasets: state-based behaviour cloning and ``bench policy``."""
