@@ -15,11 +15,11 @@ from numpy.typing import NDArray
 
 from demobridge_env.demo import DEMO_FORMAT_VERSION, HAND_KEYPOINT_NAMES, NUM_HAND_KEYPOINTS
 from demobridge_env.errors import InvalidDemoError
+from demobridge_env.json_safe import load_json
 from demobridge_env.limits import limits
 from demobridge_env.npz_safe import (
     capped,
     limit_error,
-    load_json,
     short_repr,
     shorten,
 )

@@ -28,14 +28,16 @@ file; a frame that a file does not list is invalid in that track. Every problem 
 is reported at once, in one ``InvalidDemoError`` whose lines name the file and the entry.
 
 The track files are untrusted input and read within the limits of ``demobridge_env.limits``:
-regular files of at most ``max_demo_file_bytes``, JSON nested at most ``max_nesting_depth``
-deep, frame indices below ``max_frames``, ``.npz`` files through ``demobridge_env.npz_safe``,
-every number finite and within 1e4 (metres for positions).
+regular files of at most ``max_demo_file_bytes`` (``max_json_file_bytes`` for JSON), JSON
+through ``demobridge_env.json_safe`` (``max_nesting_depth``, ``max_json_values``), frame
+indices below ``max_frames``, ``.npz`` files through ``demobridge_env.npz_safe``, every
+number finite and within 1e4 (metres for positions).
 """
 
 from __future__ import annotations
 
 import json
+import os
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -47,11 +49,11 @@ from numpy.typing import ArrayLike, NDArray
 from demobridge_env.demo import NUM_HAND_KEYPOINTS, Demo
 from demobridge_env.demo_io import IDENTITY_POSE7, MAX_ABS_POSITION_M, MAX_FPS, validate_demo
 from demobridge_env.errors import InvalidDemoError
-from demobridge_env.limits import limits
+from demobridge_env.json_safe import load_json
+from demobridge_env.limits import check_file_size, limits
 from demobridge_env.npz_safe import (
     capped,
     limit_error,
-    load_json,
     open_input,
     read_npz,
     short_repr,
@@ -207,8 +209,11 @@ def _read_json(path: Path, problems: list[str]) -> tuple[bool, Any]:
     """``(True, data)``, or ``(False, None)`` after reporting why the file cannot be read."""
     try:
         with open_input(path, str(path), "track file") as f:
-            text = f.read().decode("utf-8")
-        return True, load_json(text, str(path), "track")
+            size = os.fstat(f.fileno()).st_size
+            check_file_size(path, size, "max_json_file_bytes", "the JSON track file")
+            data = f.read(limits().max_json_file_bytes + 1)  # it may have grown since
+        check_file_size(path, len(data), "max_json_file_bytes", "the JSON track file")
+        return True, load_json(data.decode("utf-8"), str(path), "track")
     except InvalidDemoError as exc:  # missing, a folder, a device
         problems.extend(exc.problems)
     except UnicodeDecodeError as exc:
@@ -232,6 +237,8 @@ def _entries(
     if not isinstance(data, list):
         problems.append(f"{path}: expected a JSON list of frames, got {type(data).__name__}")
         return []
+    if len(data) > limits().max_frames:  # each frame is listed at most once
+        raise limit_error(str(path), "the number of listed frames", len(data), "max_frames")
     seen: set[int] = set()
     out: list[tuple[int, dict[str, Any]]] = []
     for i, entry in enumerate(data):

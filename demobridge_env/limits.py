@@ -30,7 +30,10 @@ class Limits:
     max_demo_array_bytes: int = 4 * 1024**3  # all arrays of one demo, uncompressed
     max_mesh_file_bytes: int = 256 * 1024**2
     max_yaml_aliases: int = 1000  # alias (*ref) uses in one YAML file
+    max_yaml_nodes: int = 100_000  # values, lists and mappings in one YAML file
     max_nesting_depth: int = 64  # nested mappings / lists in a YAML or JSON document
+    max_json_file_bytes: int = 64 * 1024**2  # a JSON track or prompt file
+    max_json_values: int = 8_000_000  # values in one JSON document (~80,000 hand-track frames)
     max_frames: int = 100_000  # frames of one demo (about 55 min at 30 fps)
     max_objects: int = 256  # objects (and cameras) in one scene; the planner benchmark uses 121
     max_parts: int = 256  # parts of one object
@@ -39,6 +42,7 @@ class Limits:
     max_image_pixels: int = 2048 * 2048  # width x height of a rendered observation
     max_problems_listed: int = 50  # problems shown in one error message
     max_value_chars: int = 80  # characters of a bad value shown in a message
+    max_queued_jobs: int = 32  # UI jobs queued or running at once (``demobridge ui``)
     retarget_timeout_s: float = 3600.0  # wall time of one retarget (``--timeout``)
 
     def __post_init__(self) -> None:

@@ -1,4 +1,4 @@
-"""Bounded readers for untrusted demo inputs: ``.npz`` archives, JSON text, and the messages.
+"""Bounded readers for untrusted demo inputs: ``.npz`` archives, and their messages.
 
 ``read_npz`` never lets zipfile or numpy allocate from a claim in the file. It stats the path
 before opening it (folders, devices, pipes and files over ``max_demo_file_bytes`` are refused),
@@ -15,10 +15,8 @@ checked as it is read to its end.
 from __future__ import annotations
 
 import io
-import json
 import math
 import os
-import re
 import reprlib
 import stat
 import struct
@@ -51,8 +49,6 @@ _MAX_NPY_HEADER_BYTES = 65_536  # numpy itself refuses headers over 10,000 chara
 _DIRECTORY_ENTRY_BYTES = 1024  # generous for one zip directory entry of a demo array
 _CHUNK_BYTES = 1 << 20
 _EOCD, _ZIP64_LOCATOR, _ZIP64_EOCD = b"PK\x05\x06", b"PK\x06\x07", b"PK\x06\x06"
-_JSON_STRING = re.compile(r'"(?:[^"\\]++|\\.)*+"', re.DOTALL)  # possessive: linear time
-_JSON_BRACKET = re.compile(r"[\[\]{}]")
 
 
 @dataclass(frozen=True)
@@ -156,33 +152,6 @@ def read_npz(
                 if arr is not None:
                     arrays[m.key] = arr
             return arrays
-
-
-def load_json(text: str, source: str, key: str) -> Any:
-    """``json.loads`` refusing nesting over ``max_nesting_depth``, NaN, Infinity and overflow.
-
-    Raises ``ResourceLimitError`` for the depth and ``ValueError`` for anything else.
-    """
-    depth = deepest = 0
-    for bracket in _JSON_BRACKET.findall(_JSON_STRING.sub("", text)):
-        depth += 1 if bracket in "[{" else -1
-        deepest = max(deepest, depth)
-    if deepest > limits().max_nesting_depth:
-        raise limit_error(
-            f"{source}: {key}", "the JSON nesting depth", deepest, "max_nesting_depth"
-        )
-    return json.loads(text, parse_constant=_refuse_constant, parse_float=_finite_float)
-
-
-def _refuse_constant(name: str) -> float:
-    raise ValueError(f"{name} is not a JSON number")
-
-
-def _finite_float(text: str) -> float:
-    value = float(text)
-    if not math.isfinite(value):
-        raise ValueError(f"number {short_repr(text)} is out of range")
-    return value
 
 
 def _check_regular(st: os.stat_result, source: str, what: str) -> None:

@@ -2,8 +2,14 @@
 
 ``read_yaml`` refuses what is not a regular file, reads at most the size limit plus one byte
 (so ``/dev/zero`` or a huge file is refused at once), decodes UTF-8 and parses with
-``BoundedLoader``: a ``yaml.SafeLoader`` that
+``BoundedLoader``: PyYAML's safe constructor and resolver over libyaml's C parser (PyYAML's
+own pure-Python scanner where libyaml is missing), with a composer of our own that
 
+- counts the nodes it composes and refuses above ``max_yaml_nodes``, so the cost of a file
+  is bounded by the limit and not by its size: a 4-million-element list stops after the
+  first ``max_yaml_nodes`` elements. The C scanner keeps the cost per byte small (a 16 MB
+  comment, blank run or scalar is scanned in well under a second, where the Python scanner
+  needs tens of seconds);
 - rejects duplicate and unhashable mapping keys instead of keeping the last one or crashing;
 - counts alias uses while composing, as expanded (an alias of a node that itself holds
   aliases counts those again), and refuses above ``max_yaml_aliases``, so a billion-laughs
@@ -43,25 +49,66 @@ _CONSTRUCTOR_ERRORS: tuple[type[Exception], ...] = (
     ValueError, TypeError, KeyError, AttributeError, IndexError, OverflowError,
 )  # fmt: skip
 _PARSE_ERRORS = FILE_ERRORS + _CONSTRUCTOR_ERRORS
+# libyaml refuses flow collections nested over 1000 deep itself, while scanning ahead.
+_LIBYAML_DEPTH_PROBLEM = "exceeded maximum nesting depth"
+_LIBYAML_MAX_DEPTH = 1000
 
 
 def _where(source: str, mark: yaml.Mark | None) -> str:
     return f"{source}:{mark.line + 1}:{mark.column + 1}" if mark is not None else source
 
 
-class BoundedLoader(yaml.SafeLoader):
-    """A safe loader bounded in alias expansion and nesting, strict about mapping keys."""
+class _PythonParser(yaml.reader.Reader, yaml.scanner.Scanner, yaml.parser.Parser):
+    """PyYAML's pure-Python reader, scanner and parser (where libyaml is missing)."""
+
+    def __init__(self, stream: str) -> None:
+        yaml.reader.Reader.__init__(self, stream)
+        yaml.scanner.Scanner.__init__(self)
+        yaml.parser.Parser.__init__(self)
+
+
+def _parser_class() -> type:
+    """libyaml's parser (the same events, from C; it rejects control characters as well)."""
+    try:
+        from yaml._yaml import CParser
+    except ImportError:  # a PyYAML built without libyaml
+        return _PythonParser
+    return CParser
+
+
+_Parser: Any = _parser_class()
+
+
+class BoundedLoader(
+    yaml.composer.Composer, _Parser, yaml.constructor.SafeConstructor, yaml.resolver.Resolver
+):
+    """A safe loader bounded in nodes, alias expansion and nesting, strict about mapping keys.
+
+    The composer's methods come first, so the parser (C or Python) only hands out events.
+    """
 
     def __init__(self, stream: str, source: str = "<memory>") -> None:
-        super().__init__(stream)
+        _Parser.__init__(self, stream)
+        yaml.composer.Composer.__init__(self)
+        yaml.constructor.SafeConstructor.__init__(self)
+        yaml.resolver.Resolver.__init__(self)
         self.source = source
         self._max_aliases = limits().max_yaml_aliases
         self._max_depth = limits().max_nesting_depth
+        self._max_nodes = limits().max_yaml_nodes
+        self._nodes = 0
         self._alias_uses = 0
         self._depth = 0
         self._inner_uses: dict[int, int] = {}  # id(node) -> alias uses inside it, expanded
 
     def compose_node(self, parent: yaml.Node | None, index: Any) -> yaml.Node | None:
+        self._nodes += 1
+        if self._nodes > self._max_nodes:
+            raise ResourceLimitError(
+                f"{_where(self.source, self.peek_event().start_mark)}: more than "
+                f"{self._max_nodes:,} YAML nodes (values, lists and mappings) "
+                f"({limit_hint('max_yaml_nodes')})"
+            )
         if self.check_event(yaml.AliasEvent):
             event = self.peek_event()
             target = self.anchors.get(event.anchor)
@@ -126,6 +173,12 @@ def parse_yaml(text: str, source: str, error: Callable[[str], DemoBridgeError]) 
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         problem = getattr(exc, "problem", None) or str(exc)
+        if problem == _LIBYAML_DEPTH_PROBLEM:  # its scanner reads ahead of our depth check
+            raise ResourceLimitError(
+                f"{_where(source, mark)}: mappings and lists nested deeper than "
+                f"{min(limits().max_nesting_depth, _LIBYAML_MAX_DEPTH)} "
+                f"({limit_hint('max_nesting_depth')}; libyaml stops at {_LIBYAML_MAX_DEPTH})"
+            ) from exc
         raise error(f"{_where(source, mark)}: YAML syntax error: {shorten_text(problem)}") from exc
     except _PARSE_ERRORS as exc:
         raise error(

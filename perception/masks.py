@@ -14,7 +14,6 @@ more than ``depth_edge_m`` and keeps the connected piece under the prompt.
 
 from __future__ import annotations
 
-import json
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -24,6 +23,9 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from demobridge_env.errors import ResourceLimitError
+from demobridge_env.json_safe import read_json_file
+from demobridge_env.limits import limit_hint, limits
 from demobridge_env.scene.fields import NAME_PATTERN
 from perception.config import MaskConfig
 from perception.errors import PromptError, SegmentationError
@@ -77,15 +79,20 @@ def _prompt(name: str, raw: object, where: str) -> Prompt:
 def load_prompts(path: str | Path) -> tuple[int, list[Prompt]]:
     """The reference frame and the prompts of a prompt JSON file."""
     path = Path(path)
-    try:
-        data = json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+    try:  # within max_json_file_bytes, max_nesting_depth and max_json_values
+        data = read_json_file(path, "prompt file")
+    except (OSError, ValueError) as exc:  # UnicodeDecodeError and JSONDecodeError among them
         raise PromptError(f"{path}: not a readable JSON prompt file ({exc})") from None
     if not isinstance(data, dict) or not isinstance(data.get("objects"), dict):
         raise PromptError(f'{path}: expected {{"frame": 0, "objects": {{NAME: {{"box": ...}}}}}}')
     frame = data.get("frame", 0)
     if not isinstance(frame, int) or isinstance(frame, bool) or frame < 0:
         raise PromptError(f"{path}: frame must be an integer >= 0, got {frame!r}")
+    if len(data["objects"]) > limits().max_objects:
+        raise ResourceLimitError(
+            f"{path}: {len(data['objects']):,} objects prompted, over the limit of "
+            f"{limits().max_objects:,} ({limit_hint('max_objects')})"
+        )
     prompts = [_prompt(n, raw, f"{path}: objects.{n}") for n, raw in data["objects"].items()]
     if not prompts:
         raise PromptError(f"{path}: no objects prompted")
