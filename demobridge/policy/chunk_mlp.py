@@ -7,7 +7,7 @@ executed action is the temporal ensemble of every chunk that covers the current 
 exponential weights, the oldest prediction weighted most). The gripper command is binarised at
 0.5 after ensembling, so the fingers never stop half-closed.
 
-Trains in minutes on two CPU cores: about 1 ms per batch of 256 for the default width.
+Trains in minutes on two CPU cores: about 6 ms per batch of 256 on one core of this machine.
 
     policy = train_chunk_policy(load_episodes(root), ChunkConfig(steps=20_000))
     policy.reset(); action = policy.act(obs)  # obs as DemoBridgeEnv returns it
@@ -38,7 +38,7 @@ class ChunkConfig:
 
     history: int = 2  # observations in the input
     chunk: int = 16  # actions predicted per call
-    width: int = 512
+    width: int = 256
     depth: int = 3  # hidden layers
     steps: int = 20_000  # gradient steps
     batch_size: int = 256
