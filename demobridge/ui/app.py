@@ -9,7 +9,9 @@ workers; every request opens the store read-only and reads what it shows from di
 
 Safety: state-changing requests need the ``X-DemoBridge`` header, which a page on another
 site cannot send without a CORS preflight this server never grants; the ``Host`` header must
-name this machine (no DNS rebinding); bodies are capped.
+name this machine (no DNS rebinding); bodies are capped in size, and JSON bodies in depth and
+values too (:func:`~demobridge.ui.web.read_json`); a request's options are checked by the CLI's
+rules (:mod:`demobridge.ui.options`); a full job queue answers 429.
 """
 
 from __future__ import annotations
@@ -30,7 +32,7 @@ from starlette.types import ASGIApp, Receive, Scope, Send
 
 from demobridge.store import Store, StoreError
 from demobridge.ui import routes_actions, routes_read
-from demobridge.ui.jobs import JobRunner
+from demobridge.ui.jobs import JobQueueFull, JobRunner
 from demobridge.ui.paths import PathRefused
 from demobridge.ui.recordings import UploadTooLarge
 from demobridge.ui.segment import MaskWorkers, SegmentError
@@ -84,6 +86,10 @@ async def _too_large(request: Request, exc: Exception) -> Response:
     return reply({"error": str(exc)}, 413)
 
 
+async def _busy(request: Request, exc: Exception) -> Response:
+    return reply({"error": str(exc)}, 429)
+
+
 async def _missing(request: Request, exc: Exception) -> Response:
     return reply({"error": f"not found: {exc}"}, 404)
 
@@ -131,6 +137,7 @@ def create_app(
             Middleware(ActionGuard),
         ],
         exception_handlers={
+            JobQueueFull: _busy,
             UploadTooLarge: _too_large,
             PathRefused: _refused,
             FileNotFoundError: _missing,

@@ -7,7 +7,6 @@ at the server's ``/files/...`` routes, which resolve each name inside its folder
 
 from __future__ import annotations
 
-import json
 import sqlite3
 from dataclasses import asdict
 from pathlib import Path
@@ -17,7 +16,8 @@ import numpy as np
 
 from demobridge.store import RunRow, Store, StoreError
 from demobridge.store.store import STORE_FILE
-from demobridge_env.errors import DemoBridgeError
+from demobridge_env.errors import DemoBridgeError, ResourceLimitError
+from demobridge_env.json_safe import read_json_file
 
 RUN_FILES = ("rollout.mp4", "report.json", "rollout.npz", "trajectory.npz", "demo.npz", "run.rrd")
 DEMO_FILES = ("overlay.mp4", "perception.json", "scene.yaml")  # beside a perceived demo.npz
@@ -99,10 +99,10 @@ def read_report(run: RunRow) -> dict[str, Any] | None:
         return None
     path = Path(run.run_dir) / "report.json"
     try:
-        data = json.loads(path.read_text())
+        data = read_json_file(path, "run report")
     except FileNotFoundError:
         return None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+    except (OSError, ValueError, RecursionError, ResourceLimitError) as exc:
         raise DemoBridgeError(f"run {run.id}: {path} is not readable JSON ({exc})") from None
     return data if isinstance(data, dict) else None
 

@@ -7,7 +7,13 @@ commands a job may hold a :class:`Prepare` step: a quick file operation of the s
 runs, its stdout and stderr are read as they come and cut at ``\\n`` and ``\\r`` (tqdm redraws
 its bar with ``\\r``), so the page can show the progress bar and the log live. Each job
 keeps its last :data:`MAX_EVENTS` lines; what a step printed on stdout is kept whole for
-reading its result (``--json``). At most ``parallel`` jobs run at once; the rest wait.
+reading its result (``--json``). At most ``parallel`` jobs run at once; the rest wait
+(``parallel=0`` holds every job queued: nothing runs, for inspecting the queue).
+
+One click starts one job: a job whose key (by default its title and command lines) equals
+that of a job still queued or running is not started again; :meth:`JobRunner.start` returns
+the live one. At most ``max_queued_jobs`` (``demobridge_env.limits``) are queued or running
+at once; past that :class:`JobQueueFull` refuses the new one.
 """
 
 from __future__ import annotations
@@ -23,6 +29,9 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any, Literal
+
+from demobridge_env.errors import DemoBridgeError
+from demobridge_env.limits import limit_hint, limits
 
 MAX_EVENTS = 2000
 MAX_STDOUT_CHARS = 1 << 20
@@ -40,6 +49,16 @@ class Prepare:
 
 
 Step = list[str] | Prepare
+JobKey = tuple[Any, ...]
+
+
+class JobQueueFull(DemoBridgeError):
+    """As many jobs as ``max_queued_jobs`` are queued or running already."""
+
+
+def default_key(title: str, steps: Sequence[Step]) -> JobKey:
+    """What makes two jobs the same job: the title and every step's command line or label."""
+    return (title, *(s.label if isinstance(s, Prepare) else tuple(s) for s in steps))
 
 
 def demobridge_argv(*args: str) -> list[str]:
@@ -63,6 +82,7 @@ class Job:
     proc: subprocess.Popen[bytes] | None = None
     on_done: Callable[[Job], None] | None = None
     ok_codes: tuple[int, ...] = (0,)  # exit codes that mean the job did its work
+    key: JobKey = ()  # equal keys: the same job (see JobRunner.start)
     lock: threading.Lock = field(default_factory=threading.Lock)
 
     def add(self, kind: str, text: str) -> None:
@@ -105,7 +125,9 @@ class JobRunner:
         self.cwd = cwd
         self.jobs: dict[int, Job] = {}
         self._ids = itertools.count(1)
+        self._parallel = parallel
         self._slots = threading.Semaphore(parallel)
+        self._lock = threading.Lock()  # one check-and-add at a time (dedup, cap)
         self._env = {**os.environ, "PYTHONUNBUFFERED": "1", **(env or {})}
         self._env.setdefault("MUJOCO_GL", "egl")
         self._closed = False
@@ -116,14 +138,31 @@ class JobRunner:
         steps: Sequence[Step],
         on_done: Callable[[Job], None] | None = None,
         ok_codes: tuple[int, ...] = (0,),
+        key: JobKey | None = None,
     ) -> Job:
+        """A new job, or the live one with the same ``key`` (default: :func:`default_key`)."""
         if not steps or any(
             not isinstance(s, Prepare) and any(not isinstance(a, str) for a in s) for s in steps
         ):
             raise ValueError("a job is a non-empty list of argv lists of strings (or Prepare)")
-        job = Job(next(self._ids), title, list(steps), on_done=on_done, ok_codes=ok_codes)
-        self.jobs[job.id] = job
-        threading.Thread(target=self._run, args=(job,), daemon=True, name=f"job-{job.id}").start()
+        key = default_key(title, steps) if key is None else key
+        with self._lock:
+            live = [j for j in self.jobs.values() if not j.over]
+            same = next((j for j in live if j.key == key), None)
+            if same is not None:
+                return same
+            cap = limits().max_queued_jobs
+            if len(live) >= cap:
+                raise JobQueueFull(
+                    f"{len(live)} jobs are queued or running, the most allowed at once is "
+                    f"{cap} ({limit_hint('max_queued_jobs')}); wait for one or cancel one"
+                )
+            job = Job(next(self._ids), title, list(steps), on_done=on_done, ok_codes=ok_codes,
+                      key=key)  # fmt: skip
+            self.jobs[job.id] = job
+        if self._parallel > 0:
+            name = f"job-{job.id}"
+            threading.Thread(target=self._run, args=(job,), daemon=True, name=name).start()
         return job
 
     def get(self, job_id: int) -> Job | None:

@@ -21,7 +21,9 @@ from collections.abc import AsyncIterator
 from pathlib import Path
 from typing import Any
 
+from demobridge.ui.options import BadRequest
 from demobridge.ui.paths import PathRefused, check_name
+from demobridge_env.json_safe import read_json_file
 
 RECORDINGS = "recordings"
 VIDEO_EXT = (".mp4", ".avi", ".mkv", ".mov")
@@ -64,9 +66,21 @@ def describe(rec: Path) -> dict[str, Any]:
         "calib": (rec / "calib.yaml").is_file(),
         "landmarks": (rec / "hand_landmarks_2d.npz").is_file(),
         "meshes": sorted(p.stem for p in (rec / "meshes").glob("*") if _is_visual_mesh(p)),
-        "prompts": json.loads(prompts.read_text()) if prompts.is_file() else None,
+        "prompts": saved_prompts(rec) if prompts.is_file() else None,
         "perceived": (perceived / "demo.npz").is_file() and (perceived / "scene.yaml").is_file(),
     }
+
+
+def saved_prompts(rec: Path) -> dict[str, Any]:
+    """The recording's ``prompts.json`` as saved, read within the JSON limits."""
+    path = rec / "prompts.json"
+    try:
+        data = read_json_file(path, "prompt file")
+    except (OSError, ValueError, RecursionError) as exc:
+        raise PathRefused(f"recording {rec.name}: prompts.json is not readable ({exc})") from None
+    if not isinstance(data, dict) or not isinstance(data.get("objects"), dict):
+        raise PathRefused(f"recording {rec.name}: prompts.json holds no objects; save them again")
+    return data
 
 
 def _is_visual_mesh(path: Path) -> bool:
@@ -137,7 +151,7 @@ def save_prompts(rec: Path, frame: int, objects: dict[str, Any]) -> Path:
     from perception.masks import load_prompts
 
     if not isinstance(objects, dict) or not objects:
-        raise PathRefused("give at least one object prompt")
+        raise BadRequest('objects: give at least one object prompt, {"NAME": {"click": [x, y]}}')
     for name in objects:
         check_name(str(name), "object name")
     path = rec / "prompts.json"
@@ -168,7 +182,7 @@ def perceive_args(rec: Path) -> list[str]:
         raise PathRefused(f"recording {rec.name} is missing {', '.join(missing)}")
     args = ["perceive", "--left", left, "--right", right, "--calib", str(rec / "calib.yaml"),
             "--prompts", str(rec / "prompts.json"), "--out", str(rec / PERCEIVED)]  # fmt: skip
-    objects = json.loads((rec / "prompts.json").read_text())["objects"]
+    objects = saved_prompts(rec)["objects"]
     meshes = {p.stem: p for p in (rec / "meshes").glob("*") if _is_visual_mesh(p)}
     if all(name in meshes for name in objects):
         for name in objects:

@@ -20,8 +20,8 @@ from starlette.responses import JSONResponse, PlainTextResponse, Response
 from starlette.routing import BaseRoute, Route
 
 from demobridge.store import RunRow
-from demobridge.ui import actions
-from demobridge.ui.jobs import Job, Prepare, Step
+from demobridge.ui import actions, options
+from demobridge.ui.jobs import Job, JobQueueFull, Prepare, Step
 from demobridge.ui.paths import PathRefused, check_name
 from demobridge.ui.recordings import (
     PERCEIVED,
@@ -37,7 +37,7 @@ from demobridge_env.paths import configs_dir
 
 
 def _int(request: Request, key: str) -> int:
-    return int(request.path_params[key])
+    return options.path_id(request.path_params, key)
 
 
 def _run(c: UIContext, run_id: int) -> RunRow:
@@ -47,18 +47,6 @@ def _run(c: UIContext, run_id: int) -> RunRow:
 
 def _started(job: Job) -> JSONResponse:
     return reply({"job": job.snapshot()}, 202)
-
-
-def _optional_int(body: dict[str, Any], key: str) -> int | None:
-    value = body.get(key)
-    if value in (None, ""):
-        return None
-    if isinstance(value, bool) or not isinstance(value, int | str):
-        raise PathRefused(f"{key} must be an integer, got {value!r}")
-    try:
-        return int(value)
-    except ValueError:
-        raise PathRefused(f"{key} must be an integer, got {value!r}") from None
 
 
 def _last_json(job: Job) -> dict[str, Any]:
@@ -80,17 +68,23 @@ def _render_new_runs(c: UIContext) -> Any:
             run = _run(c, int(run_id))
             if run.run_dir and not (Path(run.run_dir) / "rollout.mp4").is_file():
                 if (Path(run.run_dir) / "rollout.npz").is_file():
-                    c.jobs.start(f"render the video of run {run.id}", [actions.render_video(run)])
+                    title = f"render the video of run {run.id}"
+                    try:
+                        c.jobs.start(title, [actions.render_video(run)])
+                    except JobQueueFull as exc:  # the run is done; its video can wait
+                        job.add("line", f"{title}: not started: {exc}")
 
     return then
 
 
 async def rerun(request: Request) -> Response:
     c, body = ctx(request), await read_json(request)
+    seed = options.seed(body)
+    planner_id, coordinator_id = options.text(body, "planner"), options.text(body, "coordinator")
     run = _run(c, _int(request, "run_id"))
-    planner = actions.config_path(c.root, "planner", body.get("planner"))
-    coordinator = actions.config_path(c.root, "coordinator", body.get("coordinator"))
-    argv = actions.rerun(c.root, run, planner, coordinator, _optional_int(body, "seed"))
+    planner = actions.config_path(c.root, "planner", planner_id)
+    coordinator = actions.config_path(c.root, "coordinator", coordinator_id)
+    argv = actions.rerun(c.root, run, planner, coordinator, seed)
     # exit 1: the new run was recorded but not validated; that is a result, not a fault
     job = c.jobs.start(f"retarget run {run.id} again", [argv], _render_new_runs(c), (0, 1))
     return _started(job)
@@ -99,7 +93,7 @@ async def rerun(request: Request) -> Response:
 async def reject(request: Request) -> Response:
     c, body = ctx(request), await read_json(request)
     run = _run(c, _int(request, "run_id"))
-    undo = bool(body.get("undo", False))
+    undo = options.flag(body, "undo")
     job = c.jobs.start(
         f"{'accept' if undo else 'reject'} run {run.id}", [actions.reject(c.root, run, undo)]
     )
@@ -107,19 +101,16 @@ async def reject(request: Request) -> Response:
 
 
 def _cameras(body: dict[str, Any]) -> list[str]:
-    cams = body.get("cameras") or ["front"]
-    if not isinstance(cams, list) or not cams:
-        raise PathRefused("cameras is a list of camera names")
-    return [check_name(str(cam), "camera name") for cam in cams]
+    return [check_name(cam, "camera name") for cam in options.cameras(body)]
 
 
 def _dataset_target(c: UIContext, body: dict[str, Any]) -> tuple[Path, str]:
-    dataset_id = _optional_int(body, "dataset_id")
+    dataset_id = options.record_id(body, "dataset_id")
     if dataset_id is not None:
         with c.store() as store:
             ds = store.dataset(dataset_id)
         return Path(ds.root), ds.repo_id
-    return actions.new_dataset_root(c.root, str(body.get("name", "")))
+    return actions.new_dataset_root(c.root, options.text(body, "name"))
 
 
 async def export_run(request: Request) -> Response:
@@ -130,8 +121,9 @@ async def export_run(request: Request) -> Response:
             f"run {run.id} is {'rejected' if run.rejected else run.status}; only validated, "
             "not rejected runs are exported"
         )
+    cameras = _cameras(body)
     root, repo_id = _dataset_target(c, body)
-    argv = actions.export(c.root, root, repo_id, _cameras(body), [run.id])
+    argv = actions.export(c.root, root, repo_id, cameras, [run.id])
     return _started(c.jobs.start(f"export run {run.id} to {repo_id}", [argv]))
 
 
@@ -139,8 +131,9 @@ async def export_dataset(request: Request) -> Response:
     c, body = ctx(request), await read_json(request)
     if "dataset_id" in request.path_params:
         body["dataset_id"] = _int(request, "dataset_id")
+    cameras = _cameras(body)
     root, repo_id = _dataset_target(c, body)
-    argv = actions.export(c.root, root, repo_id, _cameras(body), None)
+    argv = actions.export(c.root, root, repo_id, cameras, None)
     return _started(c.jobs.start(f"export the validated runs to {repo_id}", [argv]))
 
 
@@ -181,14 +174,15 @@ async def retarget_demo(request: Request) -> Response:
         scene = next(s for s in store.scenes() if int(s["id"]) == int(demo["scene_id"]))
     out = c.root / "runs" / f"demo{demo_id}-{time.strftime('%Y%m%d-%H%M%S')}"
     argv = actions.retarget_demo(c.root, demo, scene, out)
-    job = c.jobs.start(f"retarget demo {demo['name']}", [argv], _render_new_runs(c), (0, 1))
+    title = f"retarget demo {demo['name']}"  # its folder is named by the time: keyed by title
+    job = c.jobs.start(title, [argv], _render_new_runs(c), (0, 1), key=(title,))
     return _started(job)
 
 
 async def save_config(request: Request) -> Response:
     c, body = ctx(request), await read_json(request)
     path = actions.save_config(
-        c.root, str(body.get("kind")), str(body.get("name", "")), str(body.get("text", ""))
+        c.root, options.text(body, "kind"), options.text(body, "name"), options.text(body, "text")
     )
     return reply({"id": f"store:{path.name}", "label": path.name})
 
@@ -206,7 +200,7 @@ def config_text(request: Request) -> Response:
 
 async def new_recording(request: Request) -> Response:
     c, body = ctx(request), await read_json(request)
-    rec = recording_dir(c.root, str(body.get("name", "")))
+    rec = recording_dir(c.root, options.text(body, "name"))
     rec.mkdir(parents=True, exist_ok=True)
     return reply({"name": rec.name})
 
@@ -216,8 +210,8 @@ async def upload(request: Request) -> Response:
     rec = recording_dir(c.root, request.path_params["name"])
     if not rec.is_dir():
         raise HTTPException(404, f"no recording {rec.name!r}; make it first")
-    declared = int(request.headers.get("content-length", "0") or 0)
-    if declared > c.max_upload_bytes:
+    declared = request.headers.get("content-length", "")
+    if declared.isdigit() and int(declared) > c.max_upload_bytes:
         raise HTTPException(
             413, f"the upload is over the cap of {c.max_upload_bytes / 2**20:.0f} MiB"
         )
@@ -238,7 +232,7 @@ def _views(rec: Path) -> tuple[tuple[str, str], Path]:
 def reference(request: Request) -> Response:
     c = ctx(request)
     rec = recording_dir(c.root, request.path_params["name"])
-    frame = int(request.query_params.get("frame", "0") or 0)
+    frame = options.query_count(request.query_params, "frame")
     views, calib = _views(rec)
     info = c.masks.get(rec, views, calib, frame).info
     base = f"/files/store/recordings/{rec.name}/ui/frame{frame}"
@@ -248,8 +242,8 @@ def reference(request: Request) -> Response:
 async def mask(request: Request) -> Response:
     c, body = ctx(request), await read_json(request)
     rec = recording_dir(c.root, request.path_params["name"])
-    frame = _optional_int(body, "frame") or 0
-    name = check_name(str(body.get("name", "")), "object name")
+    frame = options.frame(body)
+    name = check_name(options.text(body, "name"), "object name")
     prompt: dict[str, Any] = {"name": name}
     for kind in ("box", "click"):
         if kind in body:
@@ -269,7 +263,7 @@ async def mask(request: Request) -> Response:
 async def prompts(request: Request) -> Response:
     c, body = ctx(request), await read_json(request)
     rec = recording_dir(c.root, request.path_params["name"])
-    path = save_prompts(rec, _optional_int(body, "frame") or 0, body.get("objects") or {})
+    path = save_prompts(rec, options.frame(body), options.mapping(body, "objects"))
     return reply({"file": str(path.relative_to(c.root)), "prompts": json.loads(path.read_text())})
 
 
@@ -287,7 +281,8 @@ async def perceive(request: Request) -> Response:
         Prepare(f"name the scene {spec.name}", lambda: shutil.copyfile(out / "scene.yaml", spec)),
         actions.add_demo(c.root, spec, out / "demo.npz", name),
     ]
-    return _started(c.jobs.start(f"perceive recording {rec.name}", steps))
+    title = f"perceive recording {rec.name}"  # its scene is named by the time: keyed by title
+    return _started(c.jobs.start(title, steps, key=(title,)))
 
 
 async def cancel(request: Request) -> Response:

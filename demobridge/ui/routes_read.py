@@ -20,7 +20,7 @@ from starlette.responses import FileResponse, JSONResponse, Response, StreamingR
 from starlette.routing import BaseRoute, Route
 
 from demobridge.store import StoreError
-from demobridge.ui import actions, data
+from demobridge.ui import actions, data, options
 from demobridge.ui.paths import PathRefused, existing_file
 from demobridge.ui.recordings import describe, list_recordings, recording_dir
 from demobridge.ui.web import clean, ctx, reply
@@ -30,7 +30,7 @@ STORE_FOLDERS = ("recordings", "ui", "runs", "demos", "datasets")  # never the d
 
 
 def _int(request: Request, key: str) -> int:
-    return int(request.path_params[key])
+    return options.path_id(request.path_params, key)
 
 
 def store_info(request: Request) -> JSONResponse:
@@ -93,7 +93,7 @@ def job(request: Request) -> JSONResponse:
     found = ctx(request).jobs.get(_int(request, "job_id"))
     if found is None:
         raise HTTPException(404, "no such job")
-    return reply(found.snapshot(int(request.query_params.get("since", "0") or 0)))
+    return reply(found.snapshot(options.query_count(request.query_params, "since")))
 
 
 async def job_events(request: Request) -> Response:
@@ -124,7 +124,12 @@ def store_file(request: Request) -> Response:
     path = request.path_params["path"]
     if path.split("/", 1)[0] not in STORE_FOLDERS:
         raise PathRefused(f"the store's files served are under {', '.join(STORE_FOLDERS)}/")
-    return _send(existing_file(ctx(request).root, path))
+    root = ctx(request).root
+    target = existing_file(root, path)
+    served = target.relative_to(root.resolve()).parts  # a link inside the store, resolved
+    if served[0] not in STORE_FOLDERS or len(served) < 2:
+        raise PathRefused(f"{path[:80]!r} resolves outside the store's served folders")
+    return _send(target)
 
 
 def run_file(request: Request) -> Response:
