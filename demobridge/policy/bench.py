@@ -28,7 +28,7 @@ from demobridge.policy.datasets import BenchData, dataset_episodes, first_varian
 from demobridge_env.errors import DemoBridgeError, InvalidConfigError
 from tasks.registry import TASK_ENV_IDS
 
-POLICIES = ("chunk_mlp",)
+POLICIES = ("chunk_mlp", "act", "diffusion")  # ours; LeRobot's (lerobot-train, lerobot-eval)
 MAX_EPISODES = 100_000  # the largest N the benchmark accepts (the augment limit)
 RESULT_VERSION = 1
 
@@ -46,6 +46,7 @@ class PolicyBenchConfig:
     workers: int = 1
     demo_files: tuple[Path, ...] = ()
     baselines: bool = True
+    lerobot_args: tuple[str, ...] = ()  # extra lerobot-train options (act, diffusion)
 
     def __post_init__(self) -> None:
         problems = []
@@ -113,6 +114,8 @@ class PolicyBenchReport:
 def _key(config: PolicyBenchConfig, kind: str, n: int) -> str:
     parts = [config.task, config.policy, config.seed, config.train_steps, config.match_env,
              config.source_demos, kind, n, config.eval_episodes]  # fmt: skip
+    if config.lerobot_args:
+        parts.append(config.lerobot_args)
     digest = hashlib.sha256(json.dumps([str(p) for p in parts]).encode()).hexdigest()[:10]
     return f"{kind}-n{n}-{digest}"
 

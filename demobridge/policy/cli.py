@@ -19,6 +19,7 @@ def _cmd_bench_policy(args: argparse.Namespace) -> int:
         policy=args.policy, eval_episodes=args.eval_episodes, seed=args.seed,
         train_steps=args.train_steps, match_env=not args.whole_table, workers=args.workers,
         demo_files=tuple(Path(p) for p in args.demo or ()), baselines=not args.no_baselines,
+        lerobot_args=tuple(args.lerobot_arg or ()),
     )  # fmt: skip
     out = Path(args.out or f"runs/bench_policy/{args.task}")
     report = run_policy_bench(config, out, log=(lambda s: None) if args.json else print)
@@ -53,6 +54,9 @@ def add_parser(bench_sub: Any) -> None:
     p.add_argument("--whole-table", action="store_true",
                    help="place the variants over the whole reachable table, not the env's "
                    "reset distribution")  # fmt: skip
+    p.add_argument("--lerobot-arg", action="append", default=None, metavar="OPTION",
+                   help="an extra lerobot-train option for act/diffusion, e.g. "
+                   "--lerobot-arg=--policy.chunk_size=20 (repeatable)")  # fmt: skip
     p.add_argument("--no-baselines", action="store_true", help="skip replay and source-only")
     p.add_argument("--out", type=A.out_dir, default=None,
                    help="the benchmark's folder: store, data, results (default "

@@ -24,15 +24,22 @@ def _make_env(config: PolicyBenchConfig) -> Any:
     return make(config.env_id)
 
 
-def _progress(total: int, what: str) -> Any:
+def _progress(total: int, what: str, unit: str = "ep") -> Any:
     from tqdm import tqdm
 
-    return tqdm(total=total, desc=what, unit="ep", leave=False, dynamic_ncols=True)
+    return tqdm(total=total, desc=what, unit=unit, leave=False, dynamic_ncols=True)
 
 
 def train_and_evaluate(
     config: PolicyBenchConfig, root: Path, episodes: list[int], weights: Path
 ) -> dict[str, Any]:
+    """Train ``config.policy`` on ``episodes`` of the dataset at ``root`` (its weights kept at
+    ``weights``, a file or, for LeRobot's policies, a folder) and evaluate it closed loop."""
+    if config.policy != "chunk_mlp":
+        from demobridge.policy.lerobot_policies import train_and_evaluate_lerobot
+
+        work = weights.with_suffix("")
+        return train_and_evaluate_lerobot(config, root, f"local/{root.name}", episodes, work)
     import torch
 
     from demobridge.policy.chunk_mlp import ChunkConfig, ChunkPolicy, train_chunk_policy
@@ -44,7 +51,7 @@ def train_and_evaluate(
     if weights.is_file():  # trained before the benchmark was interrupted
         policy = ChunkPolicy.load(weights)
     else:
-        steps = _progress(config.train_steps, f"train on {data.num_episodes} ep")
+        steps = _progress(config.train_steps, f"train on {data.num_episodes} ep", "step")
         policy = train_chunk_policy(
             data,
             ChunkConfig(steps=config.train_steps, seed=config.seed),
