@@ -11,7 +11,8 @@ from demobridge import args as A
 
 
 def _cmd_bench_policy(args: argparse.Namespace) -> int:
-    from demobridge.policy.bench import PolicyBenchConfig, run_policy_bench
+    from demobridge.policy.bench import run_policy_bench
+    from demobridge.policy.config import PolicyBenchConfig
     from demobridge.policy.plot import plot_curve
 
     config = PolicyBenchConfig(
@@ -31,7 +32,7 @@ def _cmd_bench_policy(args: argparse.Namespace) -> int:
 
 
 def add_parser(bench_sub: Any) -> None:
-    from demobridge.policy.bench import POLICIES
+    from demobridge.policy.config import POLICIES
 
     p = bench_sub.add_parser(
         "policy",

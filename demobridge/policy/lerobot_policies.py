@@ -25,7 +25,7 @@ from demobridge.policy.evaluate import eval_seeds, wilson_interval
 from demobridge_env.errors import DemoBridgeError
 
 if TYPE_CHECKING:
-    from demobridge.policy.bench import PolicyBenchConfig
+    from demobridge.policy.config import PolicyBenchConfig
 
 LEROBOT_POLICIES = ("act", "diffusion")
 BIN = Path(sys.executable).parent

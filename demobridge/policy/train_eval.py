@@ -14,7 +14,7 @@ from demobridge.policy.diagnostics import data_diagnostics, start_coverage
 from demobridge.policy.evaluate import Replay, eval_seeds, evaluate
 
 if TYPE_CHECKING:
-    from demobridge.policy.bench import PolicyBenchConfig
+    from demobridge.policy.config import PolicyBenchConfig
 
 
 def _make_env(config: PolicyBenchConfig) -> Any:
