@@ -28,7 +28,7 @@ from demobridge.policy.config import PolicyBenchConfig
 from demobridge.policy.datasets import BenchData, dataset_episodes, first_variants
 from demobridge_env.errors import DemoBridgeError
 
-RESULT_VERSION = 1
+RESULT_VERSION = 2  # part of every row's key: rows of an older policy are not reused
 
 
 @dataclass
@@ -61,8 +61,8 @@ class PolicyBenchReport:
 
 
 def _key(config: PolicyBenchConfig, kind: str, n: int) -> str:
-    parts = [config.task, config.policy, config.seed, config.train_steps, config.match_env,
-             config.source_demos, kind, n, config.eval_episodes]  # fmt: skip
+    parts = [RESULT_VERSION, config.task, config.policy, config.seed, config.train_steps,
+             config.match_env, config.source_demos, kind, n, config.eval_episodes]  # fmt: skip
     if config.lerobot_args:
         parts.append(config.lerobot_args)
     digest = hashlib.sha256(json.dumps([str(p) for p in parts]).encode()).hexdigest()[:10]

@@ -49,6 +49,9 @@ class EpisodeArrays:
     starts: NDArray[np.int64]  # (E,) first frame of each episode
     ends: NDArray[np.int64]  # (E,) one past its last frame
     episode_ids: NDArray[np.int64]  # (E,) the dataset's episode_index of each
+    # (N, k): subtracted from the first k values of every action of the chunk a frame starts
+    # (relative actions: the joint angles at the frame); None for absolute actions
+    offsets: NDArray[np.float32] | None = None
 
     @property
     def num_episodes(self) -> int:
@@ -87,7 +90,12 @@ class EpisodeArrays:
         lo, hi = self.starts[episode], self.ends[episode] - 1
         past = np.clip(frames[:, None] - np.arange(history - 1, -1, -1), lo[:, None], None)
         future = np.clip(frames[:, None] + np.arange(chunk), None, hi[:, None])
-        return self.observations[past], self.actions[future]
+        targets = self.actions[future]
+        if self.offsets is not None:
+            k = self.offsets.shape[1]
+            targets = targets.copy()
+            targets[..., :k] -= self.offsets[frames][:, None, :]
+        return self.observations[past], targets
 
 
 def load_episodes(root: Path, repo_id: str | None = None) -> EpisodeArrays:

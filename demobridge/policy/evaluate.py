@@ -3,7 +3,8 @@
 Every episode starts from ``env.reset(seed=s)`` for an evaluation seed ``s``; the seeds come
 from their own range (``eval_seeds``), which nothing that makes training data draws from, so a
 policy is never scored on a start it was trained on. An episode succeeds when the env's own
-success condition holds for the task's hold time (the env then terminates).
+success condition holds for the task's hold time (the env then terminates); a failed one is
+classified by the phase it reached (``demobridge.policy.outcomes``).
 """
 
 from __future__ import annotations
@@ -15,6 +16,8 @@ from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
+
+from demobridge.policy.outcomes import OutcomeTracker, outcome_counts
 
 EVAL_SEED_BASE = 10_000_000  # evaluation starts: EVAL_SEED_BASE + 1000 * seed + i
 Z95 = 1.959963984540054
@@ -46,6 +49,7 @@ class EvalResult:
     seeds: list[int]
     successes: list[bool] = field(default_factory=list)
     steps: list[int] = field(default_factory=list)
+    outcomes: list[str] = field(default_factory=list)
 
     @property
     def rate(self) -> float:
@@ -61,6 +65,7 @@ class EvalResult:
             "ci95": [round(low, 4), round(high, 4)],
             "median_steps": int(np.median(self.steps)) if self.steps else 0,
             "seeds": [self.seeds[0], self.seeds[-1]] if self.seeds else [],
+            "outcomes": outcome_counts(self.outcomes),
         }
 
 
@@ -76,16 +81,20 @@ def evaluate(
     result = EvalResult(seeds)
     env = make_env()
     try:
+        tracker = OutcomeTracker(env)
         for i, seed in enumerate(seeds):
             actor = actor_for(i)
             actor.reset()
             obs, info = env.reset(seed=seed)
+            tracker.start()
             steps, done = 0, False
             while not done:
                 obs, _, terminated, truncated, info = env.step(actor.act(obs))
+                tracker.step()
                 steps += 1
                 done = terminated or truncated
             result.successes.append(bool(info["is_success"]))
+            result.outcomes.append(tracker.outcome(result.successes[-1]))
             result.steps.append(steps)
             if on_episode is not None:
                 on_episode(i, result.successes[-1])

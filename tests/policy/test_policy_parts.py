@@ -74,7 +74,8 @@ def test_the_policy_learns_a_state_to_chunk_map_and_survives_save_and_load(tmp_p
     act[:, 7] = (obs[:, 8] > 0).astype(np.float32)  # the gripper closes when x > 0
     starts = np.arange(episodes) * length
     data = EpisodeArrays(obs, act, starts, starts + length, np.arange(episodes))
-    policy = train_chunk_policy(data, ChunkConfig(history=1, chunk=1, steps=600, width=64))
+    config = ChunkConfig(history=1, chunk=1, steps=600, width=64, action_space="joint")
+    policy = train_chunk_policy(data, config)
     assert np.mean(policy.losses[-50:]) < 0.5 * np.mean(policy.losses[:50])
     errors, gripper_right = [], []
     for i in range(0, len(obs), 7):
@@ -97,7 +98,9 @@ def test_temporal_ensembling_weights_the_oldest_chunk_most() -> None:
     import torch
 
     data = _arrays([20], obs_dim=15)
-    policy = train_chunk_policy(data, ChunkConfig(history=1, chunk=4, steps=1, width=8))
+    config = ChunkConfig(history=1, chunk=4, steps=1, width=8, action_space="joint",
+                         relative_actions=False)  # fmt: skip
+    policy = train_chunk_policy(data, config)
     last = policy.net.body[-1]
 
     def predict(value: float) -> None:  # the network's output: every action equal to value
@@ -121,6 +124,8 @@ def test_temporal_ensembling_weights_the_oldest_chunk_most() -> None:
 def test_policy_config_names_the_bad_values() -> None:
     with pytest.raises(InvalidConfigError, match=r"chunk must be >= 1.*lr must be finite"):
         ChunkConfig(chunk=0, lr=float("nan"))
+    with pytest.raises(InvalidConfigError, match=r"action_space 'ee'; valid: joint, tcp"):
+        ChunkConfig(action_space="ee")
 
 
 def test_first_variants_takes_the_same_balanced_prefix_however_the_data_grew() -> None:
@@ -152,3 +157,97 @@ def test_evaluate_scores_a_replayed_scripted_episode_as_a_success() -> None:
     assert result.successes == [True, False]
     assert result.steps[0] < 600 and result.steps[1] == 600  # success ends it; else the limit
     assert result.as_dict()["successes"] == 1
+
+
+def test_outcomes_name_the_phase_a_failed_episode_reached() -> None:
+    import gymnasium as gym
+
+    import demobridge_env  # noqa: F401
+    from demobridge.scripted_rollouts import MUG_ON_PLATE, mug_on_plate_rollout
+
+    actions = np.asarray(mug_on_plate_rollout(4).actions, np.float32)
+    closed = np.flatnonzero(actions[:, -1] >= 0.5)
+    mid_carry = int(closed[len(closed) // 2])
+    let_go = actions.copy()
+    let_go[mid_carry:, -1] = 0.0  # open the fingers in the air, then follow the rest
+    episodes = [actions, actions[:1], actions[:mid_carry], let_go]
+    result = evaluate(
+        lambda: gym.make(MUG_ON_PLATE), lambda i: Replay(episodes[i]), [4] * len(episodes)
+    )
+    assert result.outcomes == ["success", "no_grasp", "held_at_end", "dropped"]
+    assert result.as_dict()["outcomes"] == {
+        "success": 1, "knocked": 0, "no_grasp": 1, "held_at_end": 1, "dropped": 1,
+        "misplaced": 0,
+    }  # fmt: skip
+
+
+def _panda_frames(n: int, seed: int = 0) -> np.ndarray:
+    """Canonical observations at random joint angles near home, one object."""
+    from demobridge_env.robot import panda_constants as pc
+
+    rng = np.random.default_rng(seed)
+    obs = np.zeros((n, 15), np.float32)
+    obs[:, :7] = pc.Q_HOME + rng.uniform(-0.4, 0.4, (n, 7))
+    obs[:, 7] = 0.08
+    obs[:, 8:11] = rng.uniform([0.3, -0.3, 0.0], [0.7, 0.3, 0.1], (n, 3))
+    obs[:, 11] = 1.0
+    return obs
+
+
+def test_tcp_features_are_the_gripper_pose_and_the_object_relative_to_it() -> None:
+    from demobridge.policy.features import policy_features, rotation_from_6d
+    from demobridge_env.robot.kinematics import tcp_transform
+
+    obs = _panda_frames(5)
+    feats = policy_features(obs, "tcp")
+    T = tcp_transform(obs[:, :7].astype(np.float64))
+    np.testing.assert_array_equal(feats[:, :15], obs)
+    np.testing.assert_allclose(feats[:, 15:18], T[:, :3, 3], atol=1e-6)
+    np.testing.assert_allclose(rotation_from_6d(feats[2, 18:24]), T[2, :3, :3], atol=1e-6)
+    np.testing.assert_allclose(feats[:, 24:27], obs[:, 8:11] - T[:, :3, 3], atol=1e-6)
+    np.testing.assert_array_equal(policy_features(obs, "raw"), obs)
+
+
+def test_relative_targets_are_offsets_from_the_frame_that_predicts_them() -> None:
+    from demobridge.policy.chunk_mlp import training_arrays
+    from demobridge.policy.features import tcp_positions
+
+    obs = _panda_frames(12)
+    act = np.concatenate([obs[:, :7] + 0.01, np.ones((12, 1), np.float32)], axis=1)
+    data = EpisodeArrays(obs, act, np.array([0]), np.array([12]), np.array([0]))
+    joint = training_arrays(data, ChunkConfig(action_space="joint", relative_actions=True))
+    _, targets = joint.windows(np.array([3]), 1, 4)
+    np.testing.assert_allclose(targets[0, :, :7], act[3:7, :7] - obs[3, :7], atol=1e-6)
+    np.testing.assert_array_equal(targets[0, :, 7], 1.0)  # the gripper stays absolute
+    tcp = training_arrays(data, ChunkConfig(action_space="tcp", relative_actions=True))
+    _, targets = tcp.windows(np.array([3]), 1, 4)
+    assert targets.shape == (1, 4, 10)
+    expected = tcp_positions(act[3:7]) - tcp_positions(obs[3:4])
+    np.testing.assert_allclose(targets[0, :, :3], expected, atol=1e-6)
+
+
+def test_a_tcp_policy_commands_joints_that_put_the_gripper_where_it_predicted() -> None:
+    import torch
+
+    from demobridge.policy.chunk_mlp import ChunkNet, Normalisation
+    from demobridge.policy.features import rotation_from_6d, tcp_actions, tcp_positions
+    from demobridge_env.robot.kinematics import tcp_transform
+
+    obs = _panda_frames(2, seed=3)
+    goal = tcp_actions(np.concatenate([obs[1:, :7], [[1.0]]], axis=1).astype(np.float32))[0]
+    goal[:3] -= tcp_positions(obs[:1])[0]  # relative to where the gripper is
+    config = ChunkConfig(history=1, chunk=2, width=8, depth=1, action_space="tcp")
+    net = ChunkNet(27, 10, config)
+    with torch.no_grad():  # a network that always predicts the goal
+        for p in net.parameters():
+            p.zero_()
+        net.body[-1].bias.copy_(torch.from_numpy(np.tile(goal, 2)))
+    ones = np.ones(27, np.float32)
+    norm = Normalisation(ones * 0, ones, np.zeros(10, np.float32), np.ones(10, np.float32))
+    policy = ChunkPolicy(net, norm, config)
+    action = policy.act({"agent_pos": obs[0, :8], "environment_state": obs[0, 8:]})
+    assert action.shape == (8,) and action[7] == 1.0
+    T = tcp_transform(action[:7].astype(np.float64))
+    target = tcp_transform(obs[1, :7].astype(np.float64))
+    np.testing.assert_allclose(T[:3, 3], target[:3, 3], atol=2e-3)
+    np.testing.assert_allclose(T[:3, :3], rotation_from_6d(goal[3:9]), atol=2e-2)
