@@ -49,13 +49,18 @@ class PolicyBenchReport:
         lines = [
             f"bench policy {self.config.task} ({self.config.policy}, "
             f"{self.config.eval_episodes} evaluation starts, seed {self.config.seed})",
-            f"{'data':<22}{'episodes':>9}{'success':>9}   95% interval",
+            f"{'data':<22}{'episodes':>9}{'success':>9}   {'95% interval':<14}failures",
         ]
         for r in self.rows:
             lo, hi = r["ci95"]
+            outcomes = r.get("outcomes", {})
+            failures = ", ".join(
+                f"{k} {v}" for k, v in sorted(outcomes.items(), key=lambda kv: -kv[1])
+                if k != "success" and v
+            )  # fmt: skip
             lines.append(
                 f"{r['label']:<22}{r['train_episodes']:>9}{r['success_rate']:>9.0%}   "
-                f"[{lo:.0%}, {hi:.0%}]"
+                f"{f'[{lo:.0%}, {hi:.0%}]':<14}{failures or '-'}"
             )
         return "\n".join(lines)
 

@@ -2,7 +2,10 @@
 how well its start states cover the env's reset distribution.
 
 These say why a policy fails when it does: a policy cannot be expected to work from starts
-no episode came near, on actions that jump, or on a gripper signal that flickers.
+no episode came near, on actions that jump, or on a gripper signal that flickers. The grasp
+spread compares the arm at each episode's first grasp: if the gripper is in the same place
+relative to the object (centimetres) while the joint angles differ by radians, the data reaches
+one grasp in many arm configurations, and a joint-space policy averages between them.
 """
 
 from __future__ import annotations
@@ -12,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from demobridge.policy.data import EpisodeArrays, canonical_observation
+from demobridge_env.robot.kinematics import tcp_transform
 
 STATE_DIM = 8  # observation.state: 7 joints, the gripper opening
 POSE_WIDTH = 7
@@ -28,11 +32,32 @@ def data_diagnostics(data: EpisodeArrays) -> dict[str, Any]:
         switches.append(int(np.count_nonzero(np.diff(grip.astype(int)))))
         closed.append(float(grip.mean()))
     return {
+        **grasp_spread(data),
         "episode_frames_median": int(np.median(lengths)),
         "episode_frames_range": [int(lengths.min()), int(lengths.max())],
         "action_step_p95_rad": round(float(np.median(jumps)), 4) if jumps else 0.0,
         "gripper_switches_median": int(np.median(switches)),
         "gripper_closed_share": round(float(np.median(closed)), 3),
+    }
+
+
+def grasp_spread(data: EpisodeArrays) -> dict[str, Any]:
+    """How much the arm differs between episodes at the first grasp (the first frame that
+    commands the gripper closed): the largest per-joint standard deviation (rad), and the
+    spread of the gripper's position relative to the first object (m)."""
+    joints, offsets = [], []
+    for lo, hi in zip(data.starts, data.ends, strict=True):
+        closed = np.flatnonzero(data.actions[lo:hi, -1] >= 0.5)
+        if len(closed):
+            obs = data.observations[lo + closed[0]]
+            joints.append(obs[:7])
+            tcp = tcp_transform(obs[:7].astype(np.float64))[:3, 3]
+            offsets.append(obs[STATE_DIM : STATE_DIM + 3] - tcp)
+    if len(joints) < 2:
+        return {"grasp_joint_spread_rad": None, "grasp_tcp_spread_m": None}
+    return {
+        "grasp_joint_spread_rad": round(float(np.std(joints, axis=0).max()), 3),
+        "grasp_tcp_spread_m": round(float(np.linalg.norm(np.std(offsets, axis=0))), 4),
     }
 
 

@@ -251,3 +251,19 @@ def test_a_tcp_policy_commands_joints_that_put_the_gripper_where_it_predicted() 
     target = tcp_transform(obs[1, :7].astype(np.float64))
     np.testing.assert_allclose(T[:3, 3], target[:3, 3], atol=2e-3)
     np.testing.assert_allclose(T[:3, :3], rotation_from_6d(goal[3:9]), atol=2e-2)
+
+
+def test_grasp_spread_separates_one_arm_configuration_from_many() -> None:
+    from demobridge.policy.diagnostics import grasp_spread
+
+    obs = np.repeat(_panda_frames(1), 20, axis=0)
+    act = np.zeros((20, 8), np.float32)
+    act[[3, 13], 7] = 1.0  # each episode's first grasp: frames 3 and 13
+    ends = np.array([10, 20])
+    same = EpisodeArrays(obs, act, ends - 10, ends, np.arange(2))
+    assert grasp_spread(same) == {"grasp_joint_spread_rad": 0.0, "grasp_tcp_spread_m": 0.0}
+    other = obs.copy()
+    other[13, 0] += 1.0  # the second grasp with the base turned by 1 rad
+    spread = grasp_spread(EpisodeArrays(other, act, ends - 10, ends, np.arange(2)))
+    assert spread["grasp_joint_spread_rad"] == pytest.approx(0.5, abs=1e-3)
+    assert spread["grasp_tcp_spread_m"] > 0.05
