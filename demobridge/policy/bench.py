@@ -70,6 +70,8 @@ def _key(config: PolicyBenchConfig, kind: str, n: int) -> str:
              config.match_env, config.source_demos, kind, n, config.eval_episodes]  # fmt: skip
     if config.lerobot_args:
         parts.append(config.lerobot_args)
+    if config.action_space != "tcp":
+        parts.append(config.action_space)
     digest = hashlib.sha256(json.dumps([str(p) for p in parts]).encode()).hexdigest()[:10]
     return f"{kind}-n{n}-{digest}"
 

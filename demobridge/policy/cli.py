@@ -20,7 +20,7 @@ def _cmd_bench_policy(args: argparse.Namespace) -> int:
         policy=args.policy, eval_episodes=args.eval_episodes, seed=args.seed,
         train_steps=args.train_steps, match_env=not args.whole_table, workers=args.workers,
         demo_files=tuple(Path(p) for p in args.demo or ()), baselines=not args.no_baselines,
-        lerobot_args=tuple(args.lerobot_arg or ()),
+        lerobot_args=tuple(args.lerobot_arg or ()), action_space=args.action_space,
     )  # fmt: skip
     out = Path(args.out or f"runs/bench_policy/{args.task}")
     report = run_policy_bench(config, out, log=(lambda s: None) if args.json else print)
@@ -32,7 +32,7 @@ def _cmd_bench_policy(args: argparse.Namespace) -> int:
 
 
 def add_parser(bench_sub: Any) -> None:
-    from demobridge.policy.config import POLICIES
+    from demobridge.policy.config import ACTION_SPACES, POLICIES
 
     p = bench_sub.add_parser(
         "policy",
@@ -48,6 +48,9 @@ def add_parser(bench_sub: Any) -> None:
     p.add_argument("--variants", type=A.count, nargs="+", default=[10, 50],
                    help="training-set sizes N (episodes, split over the K demos)")  # fmt: skip
     p.add_argument("--policy", choices=POLICIES, default="chunk_mlp")
+    p.add_argument("--action-space", choices=ACTION_SPACES, default="tcp",
+                   help="chunk_mlp's actions: gripper pose targets turned into joint targets by "
+                   "IK (tcp), or joint targets")  # fmt: skip
     p.add_argument("--eval-episodes", type=A.count, default=20)
     p.add_argument("--train-steps", type=A.count, default=20_000, help="gradient steps")
     p.add_argument("--seed", type=A.seed, default=0)

@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
+from demobridge.policy.features import ACTION_SPACES
 from demobridge_env.errors import InvalidConfigError
 from tasks.registry import TASK_ENV_IDS
 
@@ -26,6 +27,7 @@ class PolicyBenchConfig:
     demo_files: tuple[Path, ...] = ()
     baselines: bool = True
     lerobot_args: tuple[str, ...] = ()  # extra lerobot-train options (act, diffusion)
+    action_space: str = "tcp"  # chunk_mlp: gripper pose targets ("tcp") or joint targets
 
     def __post_init__(self) -> None:
         problems = []
@@ -33,6 +35,10 @@ class PolicyBenchConfig:
             problems.append(f"unknown task {self.task!r}; valid: {', '.join(TASK_ENV_IDS)}")
         if self.policy not in POLICIES:
             problems.append(f"unknown policy {self.policy!r}; valid: {', '.join(POLICIES)}")
+        if self.action_space not in ACTION_SPACES:
+            problems.append(
+                f"unknown action space {self.action_space!r}; valid: {', '.join(ACTION_SPACES)}"
+            )
         if not 1 <= self.source_demos <= 1000:
             problems.append(f"source_demos must be in [1, 1000], got {self.source_demos}")
         bad = [n for n in self.variants if not 1 <= n <= MAX_EPISODES]

@@ -36,7 +36,7 @@ def policy_features(obs: NDArray[np.float32], kind: str) -> NDArray[np.float32]:
     return np.concatenate([obs, tcp, rot6, relative], axis=1).astype(np.float32)
 
 
-ACTION_SPACES = ("joint", "tcp")
+ACTION_SPACES = ("tcp", "joint")  # gripper pose targets then IK; joint targets
 TCP_POSITION = slice(0, 3)  # in a TCP action row: position, 6-D rotation, gripper
 
 

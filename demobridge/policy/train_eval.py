@@ -54,7 +54,9 @@ def train_and_evaluate(
         steps = _progress(config.train_steps, f"train on {data.num_episodes} ep", "step")
         policy = train_chunk_policy(
             data,
-            ChunkConfig(steps=config.train_steps, seed=config.seed),
+            ChunkConfig(
+                steps=config.train_steps, seed=config.seed, action_space=config.action_space
+            ),
             progress=lambda step, loss: steps.update(100) if step % 100 == 99 else None,
         )
         steps.close()

@@ -23,6 +23,7 @@ def _run(argv: list[str]) -> int:
         (["--variants", "0"], "must be in [1,"),
         (["--variants"], "expected at least one argument"),
         (["--eval-episodes", "-3"], "must be in [1,"),
+        (["--action-space", "ee"], "invalid choice: 'ee' (choose from 'tcp', 'joint')"),
     ],
 )
 def test_bad_arguments_exit_2_naming_the_problem(tmp_path, capsys, extra, message) -> None:

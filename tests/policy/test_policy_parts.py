@@ -124,7 +124,7 @@ def test_temporal_ensembling_weights_the_oldest_chunk_most() -> None:
 def test_policy_config_names_the_bad_values() -> None:
     with pytest.raises(InvalidConfigError, match=r"chunk must be >= 1.*lr must be finite"):
         ChunkConfig(chunk=0, lr=float("nan"))
-    with pytest.raises(InvalidConfigError, match=r"action_space 'ee'; valid: joint, tcp"):
+    with pytest.raises(InvalidConfigError, match=r"action_space 'ee'; valid: tcp, joint"):
         ChunkConfig(action_space="ee")
 
 
