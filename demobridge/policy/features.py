@@ -56,7 +56,7 @@ def tcp_positions(obs: NDArray[np.float32]) -> NDArray[np.float32]:
 def rotation_from_6d(rot6: NDArray[np.floating]) -> NDArray[np.float64]:
     """(6,) -> (3, 3): Gram-Schmidt on the two columns (Zhou et al.'s continuous form)."""
     a, b = np.asarray(rot6[:3], np.float64), np.asarray(rot6[3:], np.float64)
-    x = a / max(np.linalg.norm(a), 1e-9)
+    x = a / max(float(np.linalg.norm(a)), 1e-9)
     b = b - (x @ b) * x
-    y = b / max(np.linalg.norm(b), 1e-9)
+    y = b / max(float(np.linalg.norm(b)), 1e-9)
     return np.stack([x, y, np.cross(x, y)], axis=1)
