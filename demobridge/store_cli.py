@@ -1,6 +1,8 @@
 """``demobridge store ...``: the project store from the command line.
 
-``init`` makes a project folder; ``list`` and ``show`` read it; ``rerun`` and
+``init`` makes a project folder; ``list`` and ``show`` read it; ``check`` lists what is
+damaged (the database, run folders, demo files, datasets) and ``rebuild`` recreates a lost
+or damaged database from the run folders and datasets on disk; ``rerun`` and
 ``retry-failed`` retarget recorded demos again (another config or seed) as new runs;
 ``reject`` keeps a run out of every dataset; ``export`` appends the validated runs a dataset
 lacks; ``add-demo`` registers a demo file. Commands that need a store take ``--store DIR``
@@ -19,6 +21,7 @@ from typing import Any
 
 from demobridge import args as A
 from demobridge.store import Store, StoreError, find_store
+from demobridge.store_repair_cli import cmd_check, cmd_rebuild, guarded
 from demobridge_env.errors import DemoBridgeError
 
 
@@ -235,11 +238,24 @@ def register(sub: Any) -> None:
                 "--store", type=A.in_dir, default=None,
                 help="project folder (default: found from the working directory)",
             )  # fmt: skip
-        p.set_defaults(func=func)
+        p.set_defaults(func=guarded(func))
         return p
 
     p = cmd("init", _cmd_init, "make a project folder (demobridge.db, runs/, demos/)")
     p.add_argument("dir", nargs="?", default=".", type=A.out_dir, help="folder (default: .)")
+    p = cmd("check", cmd_check, "list what is damaged: database, run folders, demos, datasets")
+    p.add_argument("--json", action="store_true")
+    p = cmd("rebuild", cmd_rebuild, "recreate the database from the run folders and datasets")
+    p.add_argument(
+        "--dataset",
+        action="append",
+        default=[],
+        type=A.in_dir,
+        metavar="ROOT",
+        help="a dataset outside the project folder no run recorded (repeatable)",
+    )
+    p.add_argument("--force", action="store_true", help="rebuild a database that is not damaged")
+    p.add_argument("--json", action="store_true")
     p = cmd("list", _cmd_list, "every run with its status and stage, and the datasets")
     p.add_argument("--status", choices=("pending", "running", "validated", "failed", "error"))
     p.add_argument("--scene", default=None)

@@ -22,7 +22,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from demobridge.store import Store
+from demobridge.store import Store, StoreError
+from demobridge.store.check import run_problems
 from retarget.rollout import Rollout, load_rollout
 
 if TYPE_CHECKING:
@@ -122,8 +123,15 @@ class DatasetSink:
             r for r in store.runs(status="validated")
             if not r.rejected and r.id not in exported and r.run_dir
             and (run_ids is None or r.id in run_ids)
-            and (Path(r.run_dir) / "rollout.npz").is_file()
         ]  # fmt: skip
+        for run in todo:  # a folder gone or changed since its run was recorded: refused
+            problems = run_problems(store, run)
+            if problems:
+                raise StoreError(
+                    f"run {run.id}: {'; '.join(problems)}; see `demobridge store check`, and "
+                    f"keep it out with `demobridge store reject {run.id}`"
+                )
+        todo = [r for r in todo if (Path(str(r.run_dir)) / "rollout.npz").is_file()]
         for run in todo:
             rollout = load_rollout(Path(str(run.run_dir)) / "rollout.npz")
             self.append(rollout, str(Path(str(run.run_dir)).resolve()), run_id=run.id)

@@ -21,6 +21,14 @@ class StoreError(DemoBridgeError):
     """The project store cannot be used as asked (not a store, newer schema, missing data)."""
 
 
+class DamagedStoreError(StoreError):
+    """The store's database file is damaged (truncated, overwritten): ``reason`` says how."""
+
+    def __init__(self, message: str, reason: str) -> None:
+        super().__init__(message)
+        self.reason = reason
+
+
 def config_hash(config: dict[str, Any]) -> str:
     text = json.dumps(config, sort_keys=True, default=str, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()[:16]

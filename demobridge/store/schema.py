@@ -11,9 +11,9 @@ from __future__ import annotations
 import sqlite3
 from pathlib import Path
 
-from demobridge.store.rows import STORE_FILE, StoreError
+from demobridge.store.rows import STORE_FILE, DamagedStoreError, StoreError
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 
 _V1 = """
 CREATE TABLE scenes (
@@ -79,7 +79,20 @@ CREATE TABLE episodes (
 );
 """
 
-MIGRATIONS: dict[int, str] = {0: _V1}
+# Version 2: a sha256 per run output file, written when the run is recorded (finish_run),
+# so `demobridge store check` can tell a run folder that changed on disk. Runs recorded
+# before it have no rows here and are checked for their folder and rollout only.
+_V2 = """
+CREATE TABLE run_files (
+    run_id INTEGER NOT NULL REFERENCES runs(id),
+    name TEXT NOT NULL,                 -- a file directly in the run folder
+    sha256 TEXT NOT NULL,
+    size INTEGER NOT NULL,
+    PRIMARY KEY (run_id, name)
+);
+"""
+
+MIGRATIONS: dict[int, str] = {0: _V1, 1: _V2}
 
 
 def version(conn: sqlite3.Connection) -> int:
@@ -125,7 +138,7 @@ def connect(path: Path) -> sqlite3.Connection:
         conn.execute("PRAGMA synchronous = NORMAL")
     except sqlite3.DatabaseError as exc:
         conn.close()
-        raise StoreError(f"{path} is not a DemoBridge store ({exc})") from exc
+        raise damaged(path, exc) from exc
     return conn
 
 
@@ -137,7 +150,7 @@ def check_version(conn: sqlite3.Connection, root: Path) -> int:
         conn.execute("PRAGMA journal_mode=WAL").fetchone()
     except sqlite3.DatabaseError as exc:
         conn.close()
-        raise StoreError(f"{root / STORE_FILE} is not a DemoBridge store ({exc})") from exc
+        raise damaged(root / STORE_FILE, exc) from exc
     if found > SCHEMA_VERSION:
         conn.close()
         raise StoreError(
@@ -145,3 +158,48 @@ def check_version(conn: sqlite3.Connection, root: Path) -> int:
             f"DemoBridge reads (up to {SCHEMA_VERSION}); upgrade DemoBridge to use it"
         )
     return found
+
+
+def check_health(conn: sqlite3.Connection, path: Path) -> None:
+    """SQLite's own page-by-page check of the database (``PRAGMA quick_check``): a truncated
+    or overwritten file is refused here, by name, rather than by a query later. Closes
+    ``conn`` and raises DamagedStoreError when it fails."""
+    try:
+        rows = [str(r[0]) for r in conn.execute("PRAGMA quick_check(5)")]
+    except sqlite3.DatabaseError as exc:
+        conn.close()
+        raise damaged(path, exc) from exc
+    if rows != ["ok"]:
+        conn.close()
+        raise damaged(path, "; ".join(rows))
+
+
+def damaged(path: Path, cause: object) -> DamagedStoreError:
+    """The error for a database file SQLite cannot read (``cause``: its message), saying
+    how it is damaged where the file's header tells (truncated, overwritten)."""
+    reason = _diagnose(path) or f"{cause} (truncated or overwritten?)"
+    return DamagedStoreError(
+        f"{path} is damaged, not a DemoBridge store SQLite can read: {reason}; list what "
+        "is damaged with `demobridge store check`, recreate the database from the run "
+        "folders with `demobridge store rebuild`",
+        reason,
+    )
+
+
+def _diagnose(path: Path) -> str | None:
+    """What the file's SQLite header says is wrong with it, if anything."""
+    try:
+        size = path.stat().st_size
+        with open(path, "rb") as f:
+            header = f.read(100)
+    except OSError:
+        return None
+    if size < 100:
+        return f"file is truncated ({size} bytes, shorter than SQLite's 100-byte header)"
+    if not header.startswith(b"SQLite format 3\0"):
+        return "file is not a database (its header is not SQLite's: overwritten?)"
+    page = int.from_bytes(header[16:18], "big")
+    expected = (65536 if page == 1 else page) * int.from_bytes(header[28:32], "big")
+    if size < expected:
+        return f"file is truncated ({size} of its {expected} bytes)"
+    return None

@@ -20,11 +20,13 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+import demobridge.store.manifest as manifest
 from demobridge.store.rows import (
     FINISHED,
     RUN_KINDS,
     STATUSES,
     STORE_FILE,
+    DamagedStoreError,
     DatasetRow,
     RunRow,
     StoreError,
@@ -33,7 +35,7 @@ from demobridge.store.rows import (
     find_store,
     run_row,
 )
-from demobridge.store.schema import check_version, connect, migrate
+from demobridge.store.schema import check_health, check_version, connect, migrate
 
 __all__ = [
     "FINISHED",
@@ -71,6 +73,7 @@ class Store:
         root.mkdir(parents=True, exist_ok=True)
         store = cls(root, connect(root / STORE_FILE))
         check_version(store.conn, root)
+        check_health(store.conn, root / STORE_FILE)
         migrate(store.conn)
         for sub in ("demos", "runs"):
             (root / sub).mkdir(exist_ok=True)
@@ -90,11 +93,15 @@ class Store:
                 f"{root} is not a DemoBridge project store (it has no {STORE_FILE}); "
                 f"create one with `demobridge store init {root}`"
             )
+        empty = db.stat().st_size == 0  # before SQLite writes a header into it
         store = cls(root, connect(db))
         found = check_version(store.conn, root)
         if found == 0:
             store.close()
-            raise StoreError(f"{db} is an empty SQLite file, not a DemoBridge store")
+            what = "file is empty (truncated?)" if empty else "no DemoBridge tables"
+            raise DamagedStoreError(f"{db} is an empty SQLite file ({what}), not a DemoBridge "
+                                    "store; see `demobridge store rebuild`", what)  # fmt: skip
+        check_health(store.conn, db)
         migrate(store.conn)
         return store
 
@@ -251,6 +258,7 @@ class Store:
                 (status, stage, failure, attempts, json.dumps(times or {}), worker,
                  time.time(), run_id),
             )  # fmt: skip
+        manifest.record_files(self.conn, run_id)  # the folder is written before this
 
     def requeue_unfinished(self, run_ids: list[int] | None = None) -> int:
         """Runs left 'running' or 'error' by a killed driver or worker go back to 'pending'."""
@@ -266,6 +274,7 @@ class Store:
         self.run(run_id)  # raises for an unknown id
         with self._tx() as c:
             c.execute("UPDATE runs SET rejected = ? WHERE id = ?", (int(rejected), run_id))
+        manifest.write(self.conn, run_id)
 
     def run(self, run_id: int) -> RunRow:
         row = self.conn.execute(_RUN_QUERY + " WHERE runs.id = ?", (run_id,)).fetchone()
@@ -356,6 +365,7 @@ class Store:
                 "VALUES (?, ?, ?, ?, ?)",
                 (dataset_id, episode_index, run_id, fingerprint, time.time()),
             )
+        manifest.write(self.conn, run_id)
 
     def episode_count(self, dataset_id: int) -> int:
         row = self.conn.execute(
