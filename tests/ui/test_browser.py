@@ -111,7 +111,7 @@ def page(server: str) -> Iterator[Any]:
         pytest.skip(f"no Chromium at {CHROMIUM} (scripts/install_system_deps.sh installs it)")
     with playwright_api.sync_playwright() as p:
         browser = p.chromium.launch(executable_path=str(CHROMIUM), headless=True)
-        tab = browser.new_page(viewport={"width": 1360, "height": 1000})
+        tab = browser.new_page(viewport={"width": 1400, "height": 1000})
         tab.errors = []
         tab.on("pageerror", lambda e: tab.errors.append(f"page error: {e}"))
         tab.on("console", lambda m: m.type == "error" and tab.errors.append(f"console: {m.text}"))
@@ -131,9 +131,32 @@ def _open(page: Any, path: str) -> None:
     page.wait_for_load_state("networkidle")
 
 
+# Every visible element of a card must lie inside the card (1 px of rounding allowed).
+OVERFLOW_JS = """() => {
+  const bad = [];
+  for (const card of document.querySelectorAll('.card')) {
+    const box = card.getBoundingClientRect();
+    if (card.scrollWidth > card.clientWidth + 1) {
+      bad.push(`${card.className}: ${card.scrollWidth} px of content in ${card.clientWidth} px`);
+    }
+    for (const e of card.querySelectorAll('*')) {
+      const r = e.getBoundingClientRect();
+      if (r.width > 0 && (r.right > box.right + 1 || r.left < box.left - 1)) {
+        const at = (b) => `${Math.round(b.left)}..${Math.round(b.right)}`;
+        bad.push(`${card.className} > ${e.tagName.toLowerCase()}: ${at(r)} px outside ${at(box)}`);
+        break;
+      }
+    }
+  }
+  return bad;
+}"""
+
+
 def _shot(page: Any, out: Path, name: str) -> Path:
     path = out / f"{name}.png"
     page.screenshot(path=str(path), full_page=True)
+    overflowing = page.evaluate(OVERFLOW_JS)
+    assert not overflowing, f"{name} page: elements spill out of their card: {overflowing}"
     return path
 
 
@@ -250,3 +273,28 @@ def test_pages_review_prompt_rerun_and_export_in_a_real_browser(
 
     assert not page.errors, page.errors
     print(f"\nbrowser test: {time.perf_counter() - started:.0f} s; screenshots in {shots}")
+
+
+def test_the_overflow_check_finds_content_wider_than_its_card() -> None:
+    """The check every page's screenshot goes through fails on the stylesheet's old rule
+    (a card may not shrink below its widest unbreakable name) and passes on the current one."""
+    playwright_api = pytest.importorskip("playwright.sync_api")
+    if not CHROMIUM.is_file():
+        pytest.skip(f"no Chromium at {CHROMIUM}")
+    css = (REPO / "demobridge/ui/static/style.css").read_text()
+    name = "mug_on_plate_synthetic_seed0_variant_0012_" * 4  # no space to break at
+    body = (
+        '<main><div class="grid"><div class="card"><table><tr><th>demo</th><th>kind</th></tr>'
+        f"<tr><td><a href='#'>{name}</a></td><td>file</td></tr></table></div>"
+        '<div class="card">other</div></div></main>'
+    )
+    with playwright_api.sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=str(CHROMIUM), headless=True)
+        tab = browser.new_page(viewport={"width": 1400, "height": 1000})
+        old = css.replace(".card { min-width: 0; overflow-wrap: anywhere; }", "")
+        assert old != css
+        tab.set_content(f"<style>{old}</style>{body}")
+        assert tab.evaluate(OVERFLOW_JS)  # the old rule: the table spills out
+        tab.set_content(f"<style>{css}</style>{body}")
+        assert tab.evaluate(OVERFLOW_JS) == []
+        browser.close()
