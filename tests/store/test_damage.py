@@ -10,9 +10,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import demobridge.store.manifest as manifest
 from demobridge.cli import main
 from demobridge.engine.sink import DatasetSink
-from demobridge.store import STORE_FILE, Store, StoreError
+from demobridge.store import SCHEMA_VERSION, STORE_FILE, Store, StoreError
 from demobridge.store.rows import DamagedStoreError
 
 TABLES = {
@@ -200,3 +201,19 @@ def test_rebuild_from_real_runs_and_a_real_dataset(tmp_path: Path, capsys) -> No
     assert _check(root, capsys)[0] == 0
     with Store.open(root) as store:
         assert batch(store).already_done == 2
+
+
+def test_a_version_1_store_is_migrated_and_its_old_runs_checked_without_hashes(
+    tmp_path: Path, capsys
+) -> None:
+    root, ids = _store_with_runs(tmp_path, n=2)
+    conn = sqlite3.connect(root / STORE_FILE)
+    conn.executescript("DROP TABLE run_files; PRAGMA user_version = 1;")  # as version 1 left it
+    conn.close()
+    (root / "runs" / f"{ids[0]:06d}" / "report.json").unlink()  # no hash: not noticed
+    (root / "runs" / f"{ids[1]:06d}" / "rollout.npz").unlink()  # a validated run's rollout
+    code, out = _check(root, capsys)
+    assert code == 1 and out[:-1] == [f"run {ids[1]}: rollout.npz missing from runs/{ids[1]:06d}"]
+    with Store.open(root) as store:
+        assert store.conn.execute("PRAGMA user_version").fetchone()[0] == SCHEMA_VERSION
+        assert manifest.recorded_files(store.conn, ids[0]) == {}
