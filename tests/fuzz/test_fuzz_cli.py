@@ -28,7 +28,8 @@ COMMANDS = (
     ["bench", "demos"], ["bench", "export"], ["bench", "mbm"], ["view"], ["perceive"],
     ["calibrate"], ["ui"], ["augment"], ["bench", "generate"], ["store", "init"],
     ["store", "list"], ["store", "show"], ["store", "reject"], ["store", "add-demo"],
-    ["store", "rerun"], ["store", "retry-failed"], ["store", "export"], ["store"], [],
+    ["store", "rerun"], ["store", "retry-failed"], ["store", "export"], ["store", "check"],
+    ["store", "rebuild"], ["bench", "policy"], ["store"], [],
 )  # fmt: skip
 FLAGS = (
     "--out", "--seed", "--task", "--scene", "--demo", "--demos", "--root", "--repo-id",
@@ -44,7 +45,9 @@ FLAGS = (
     "--max-upload-mb", "--parallel", "--workers", "--ray-address", "--variants",
     "--move-support", "--distractors", "--distractor-meshes", "--yaw-deg", "--status",
     "--undo", "--name", "--planner-config", "--coordinator-config", "--rgb", "--depth",
-    "--intrinsics", "--synthetic",
+    "--intrinsics", "--synthetic", "--force", "--dataset", "--source-demos", "--policy",
+    "--eval-episodes", "--train-steps", "--action-space", "--whole-table", "--no-baselines",
+    "--lerobot-arg",
 )  # fmt: skip
 REPO = Path(__file__).resolve().parents[2]
 VALUES = (
