@@ -81,7 +81,7 @@ def evaluate(
     result = EvalResult(seeds)
     env = make_env()
     try:
-        tracker = OutcomeTracker(env)
+        tracker = OutcomeTracker.for_env(env)
         for i, seed in enumerate(seeds):
             actor = actor_for(i)
             actor.reset()

@@ -10,7 +10,8 @@ but the goal. Per episode, for each graspable object of the scene:
     knocked       never grasped, and the object was pushed (> 2 cm) or tipped (> 30 deg)
     no_grasp      never grasped, the object left where it was
     held_at_end   grasped, and still held when the episode ran out of time
-    dropped       grasped, then let go while lifted off its start height (> 2 cm above)
+    dropped       grasped, then let go (or lost) in the air: after the release it fell
+                  more than 2 cm (an object set down on a stack or a shelf does not)
     misplaced     grasped and released at rest, but not where the task wants it
 """
 
@@ -23,7 +24,7 @@ import numpy as np
 
 PUSHED_M = 0.02
 TIPPED_RAD = np.deg2rad(30.0)
-LIFTED_M = 0.02
+FELL_M = 0.02  # below the height it was released at
 OUTCOMES = ("success", "knocked", "no_grasp", "held_at_end", "dropped", "misplaced")
 
 
@@ -31,10 +32,15 @@ class OutcomeTracker:
     """Follows one episode of a ``DemoBridgeEnv``; call ``start`` after reset, ``step`` after
     every env step, then ``outcome``."""
 
-    def __init__(self, env: Any) -> None:
+    def __init__(self, view: Any, objects: list[str]) -> None:
+        """``view``: a ``SceneView`` (or anything with its ``object_position``,
+        ``object_z_axis`` and ``is_grasped``); ``objects``: the graspable objects' names."""
+        self.view, self.objects = view, list(objects)
+
+    @classmethod
+    def for_env(cls, env: Any) -> OutcomeTracker:
         inner = env.unwrapped
-        self.view = inner.view
-        self.objects = [o.name for o in inner.compiled.spec.objects if o.graspable]
+        return cls(inner.view, [o.name for o in inner.compiled.spec.objects if o.graspable])
 
     def start(self) -> None:
         self.start_pos = {n: self.view.object_position(n) for n in self.objects}
@@ -42,6 +48,7 @@ class OutcomeTracker:
         self.disturbed = dict.fromkeys(self.objects, False)
         self.dropped = dict.fromkeys(self.objects, False)
         self.held_now = dict.fromkeys(self.objects, False)
+        self.released_z: dict[str, float | None] = dict.fromkeys(self.objects, None)
 
     def step(self) -> None:
         for name in self.objects:
@@ -49,8 +56,12 @@ class OutcomeTracker:
             held = self.view.is_grasped(name)
             if held:
                 self.grasped[name] = True
-            elif self.held_now[name] and pos[2] - self.start_pos[name][2] > LIFTED_M:
-                self.dropped[name] = True  # let go (or slipped) in the air
+                self.released_z[name] = None
+            elif self.held_now[name]:
+                self.released_z[name] = float(pos[2])  # just let go (or slipped)
+            released = self.released_z[name]
+            if released is not None and pos[2] < released - FELL_M:
+                self.dropped[name] = True
             if not self.grasped[name]:
                 moved = float(np.linalg.norm(pos[:2] - self.start_pos[name][:2])) > PUSHED_M
                 z = self.view.object_z_axis(name)

@@ -267,3 +267,39 @@ def test_grasp_spread_separates_one_arm_configuration_from_many() -> None:
     spread = grasp_spread(EpisodeArrays(other, act, ends - 10, ends, np.arange(2)))
     assert spread["grasp_joint_spread_rad"] == pytest.approx(0.5, abs=1e-3)
     assert spread["grasp_tcp_spread_m"] > 0.05
+
+
+class _Track:
+    """Scripted object states for the outcome classifier: (z, held) per step."""
+
+    def __init__(self, states: list[tuple[float, bool]]) -> None:
+        self.states, self.t = states, 0
+
+    def object_position(self, name: str) -> np.ndarray:
+        return np.array([0.5, 0.0, self.states[self.t][0]])
+
+    def object_z_axis(self, name: str) -> np.ndarray:
+        return np.array([0.0, 0.0, 1.0])
+
+    def is_grasped(self, name: str) -> bool:
+        return self.states[self.t][1]
+
+
+def _outcome(states: list[tuple[float, bool]]) -> str:
+    from demobridge.policy.outcomes import OutcomeTracker
+
+    view = _Track(states)
+    tracker = OutcomeTracker(view, ["cup"])
+    tracker.start()
+    for t in range(len(states)):
+        view.t = t
+        tracker.step()
+    return tracker.outcome(False)
+
+
+def test_an_object_set_down_on_a_stack_is_misplaced_and_one_that_falls_is_dropped() -> None:
+    lift = [(0.0, False), (0.0, True), (0.06, True), (0.1, True)]
+    assert _outcome([*lift, (0.1, False), (0.1, False)]) == "misplaced"  # on the other cup
+    assert _outcome([*lift, (0.1, False), (0.05, False), (0.0, False)]) == "dropped"
+    assert _outcome([*lift, (0.1, True)]) == "held_at_end"
+    assert _outcome([(0.0, False), (0.0, False)]) == "no_grasp"
