@@ -140,6 +140,7 @@ class ChunkPolicy:
     def __init__(self, net: ChunkNet, norm: Normalisation, config: ChunkConfig) -> None:
         self.net, self.norm, self.config = net.eval(), norm, config
         self.losses: list[float] = []
+        self._ik: Any = None  # the IK controller (tcp actions), made on first use
         self.reset()
 
     def reset(self) -> None:
@@ -148,8 +149,6 @@ class ChunkPolicy:
         self._chunks: list[tuple[int, NDArray[np.float32]]] = []  # (start step, chunk)
         self._t = 0
         self._q_cmd: NDArray[np.float64] | None = None  # the last joint command (tcp actions)
-        if not hasattr(self, "_ik"):
-            self._ik: Any = None
 
     def act(self, obs: dict[str, Any]) -> NDArray[np.float32]:
         raw = canonical_observation(obs["agent_pos"], obs["environment_state"])
@@ -185,7 +184,7 @@ class ChunkPolicy:
         from demobridge_env.control import EeDeltaPose, ee_delta_between
 
         if self._ik is None:
-            self._ik = EeDeltaPose(0.05)
+            self._ik = EeDeltaPose(control_dt_s=0.05)  # the step only bounds its actions
         q_cmd = raw[ARM].astype(np.float64) if self._q_cmd is None else self._q_cmd
         rotation = mink.SO3.from_matrix(rotation_from_6d(action[3:9]))
         target = mink.SE3.from_rotation_and_translation(

@@ -26,6 +26,7 @@ STATE = "observation.state"
 ENV_STATE = "observation.environment_state"
 ACTION = "action"
 POSE_WIDTH = 7  # xyz + wxyz per object in the environment state
+STATE_DIM = 8  # observation.state: 7 joint angles, then the gripper opening
 
 
 def canonical_observation(

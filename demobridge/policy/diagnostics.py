@@ -14,11 +14,8 @@ from typing import Any
 
 import numpy as np
 
-from demobridge.policy.data import EpisodeArrays, canonical_observation
-from demobridge_env.robot.kinematics import tcp_transform
-
-STATE_DIM = 8  # observation.state: 7 joints, the gripper opening
-POSE_WIDTH = 7
+from demobridge.policy.data import POSE_WIDTH, STATE_DIM, EpisodeArrays, canonical_observation
+from demobridge.policy.features import ARM, tcp_positions
 
 
 def data_diagnostics(data: EpisodeArrays) -> dict[str, Any]:
@@ -50,9 +47,8 @@ def grasp_spread(data: EpisodeArrays) -> dict[str, Any]:
         closed = np.flatnonzero(data.actions[lo:hi, -1] >= 0.5)
         if len(closed):
             obs = data.observations[lo + closed[0]]
-            joints.append(obs[:7])
-            tcp = tcp_transform(obs[:7].astype(np.float64))[:3, 3]
-            offsets.append(obs[STATE_DIM : STATE_DIM + 3] - tcp)
+            joints.append(obs[ARM])
+            offsets.append(obs[STATE_DIM : STATE_DIM + 3] - tcp_positions(obs[None])[0])
     if len(joints) < 2:
         return {"grasp_joint_spread_rad": None, "grasp_tcp_spread_m": None}
     return {

@@ -14,12 +14,11 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from demobridge.policy.data import POSE_WIDTH, STATE_DIM
 from demobridge_env.robot.kinematics import tcp_transform
 
 FEATURES = ("raw", "tcp")
 ARM = slice(0, 7)  # the joint angles in observation.state (and the arm targets in the action)
-STATE_DIM = 8  # 7 joints and the gripper opening
-POSE_WIDTH = 7
 
 
 def policy_features(obs: NDArray[np.float32], kind: str) -> NDArray[np.float32]:
@@ -28,9 +27,7 @@ def policy_features(obs: NDArray[np.float32], kind: str) -> NDArray[np.float32]:
         return np.asarray(obs, np.float32)
     if kind != "tcp":
         raise ValueError(f"unknown features {kind!r}; valid: {', '.join(FEATURES)}")
-    T = tcp_transform(obs[:, ARM].astype(np.float64))  # (N, 4, 4)
-    tcp = T[:, :3, 3]
-    rot6 = T[:, :3, :2].transpose(0, 2, 1).reshape(len(obs), 6)  # the x, then y column
+    tcp, rot6 = _tcp_pose_rows(obs)
     objects = obs[:, STATE_DIM:].reshape(len(obs), -1, POSE_WIDTH)[:, :, :3]
     relative = (objects - tcp[:, None, :]).reshape(len(obs), -1)
     return np.concatenate([obs, tcp, rot6, relative], axis=1).astype(np.float32)
@@ -43,9 +40,15 @@ TCP_POSITION = slice(0, 3)  # in a TCP action row: position, 6-D rotation, gripp
 def tcp_actions(actions: NDArray[np.float32]) -> NDArray[np.float32]:
     """Joint-target actions (N, 8) -> TCP-target actions (N, 10): the position and 6-D
     rotation the joint targets put the gripper at, then the gripper command."""
-    T = tcp_transform(actions[:, ARM].astype(np.float64))
-    rot6 = T[:, :3, :2].transpose(0, 2, 1).reshape(len(actions), 6)
-    return np.concatenate([T[:, :3, 3], rot6, actions[:, -1:]], axis=1).astype(np.float32)
+    tcp, rot6 = _tcp_pose_rows(actions)
+    return np.concatenate([tcp, rot6, actions[:, -1:]], axis=1).astype(np.float32)
+
+
+def _tcp_pose_rows(rows: NDArray[np.float32]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The gripper's position (N, 3) and 6-D rotation (N, 6: its x, then y column) at the
+    joint angles in the first 7 values of each row."""
+    T = tcp_transform(rows[:, ARM].astype(np.float64))
+    return T[:, :3, 3], T[:, :3, :2].transpose(0, 2, 1).reshape(len(rows), 6)
 
 
 def tcp_positions(obs: NDArray[np.float32]) -> NDArray[np.float32]:
