@@ -199,6 +199,7 @@ def summarize(
         "total": sum(r["total"] for r in demos.values()),
         "episodes_exported": sum(1 for o in report.validated if o.episode is not None),
         "finished_earlier": len(earlier),
+        "left_to_another_batch": len(report.elsewhere),
         "root": str(Path(args.root).resolve()),
         "wall_s": round(report.wall_s, 2),
     }
@@ -217,6 +218,9 @@ def format_summary(s: dict[str, Any]) -> str:
     ]
     if s["finished_earlier"]:
         lines.append(f"  {s['finished_earlier']} variant run(s) were finished by an earlier run")
+    if s.get("left_to_another_batch"):
+        lines.append(f"  {s['left_to_another_batch']} variant run(s) left to another batch on "
+                     "this store (it holds their leases)")  # fmt: skip
     for demo, row in s["demos"].items():
         lines.append(f"  {demo}: {row['validated']}/{row['total']} ({row['rate']:.0%})")
         lines += [f"    {n}x {why}" for why, n in row["failures"].items()]

@@ -51,6 +51,10 @@ class GenerateReport:
         lines = [f"{self.task}: {len(self.exported)}/{n} demonstrations exported to {self.root}"]
         if self.already_done:
             lines.append(f"  {self.already_done} run(s) were finished by an earlier batch")
+        elsewhere = len(self.batch.elsewhere) if self.batch is not None else 0
+        if elsewhere:
+            lines.append(f"  {elsewhere} run(s) left to another batch working on this store "
+                         "(it holds their leases; see `demobridge store list`)")  # fmt: skip
         lines += [f"  skipped {demo}: {why}" for demo, why in self.failed]
         if self.exports:
             from export.report import combine_reports

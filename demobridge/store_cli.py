@@ -19,6 +19,7 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
+import demobridge.store.leases as leases
 from demobridge import args as A
 from demobridge.store import Store, StoreError, find_store
 from demobridge.store_repair_cli import cmd_check, cmd_rebuild, guarded
@@ -55,8 +56,9 @@ def _cmd_init(args: argparse.Namespace) -> int:
 def _cmd_list(args: argparse.Namespace) -> int:
     with _need(args) as store:
         runs = store.runs(status=args.status, scene=args.scene)
+        held = {lease.run_id: lease.as_dict() for lease in leases.live(store.conn)}
         if args.json:
-            print(json.dumps([asdict(r) for r in runs]))
+            print(json.dumps([{**asdict(r), "lease": held.get(r.id)} for r in runs]))
             return 0
         counts = ", ".join(f"{k} {v}" for k, v in store.counts().items() if v)
         print(f"{store.root}: {len(store.scenes())} scene(s), {len(store.demos())} demo(s), "
@@ -71,6 +73,9 @@ def _cmd_list(args: argparse.Namespace) -> int:
             )
         for d in store.datasets():
             print(f"  dataset {d.id}: {d.repo_id} at {d.root} ({d.episodes} episodes)")
+        for run_id, lease in held.items():
+            print(f"  lease on run {run_id}: batch {lease['batch']} on {lease['host']} "
+                  f"pid {lease['pid']}, expires in {lease['expires_in_s']:.0f} s")  # fmt: skip
     return 0
 
 
@@ -83,6 +88,10 @@ def _cmd_show(args: argparse.Namespace) -> int:
             if int(e["run_id"]) == run.id
         ]
         out: dict[str, Any] = {**asdict(run), "episodes": episodes}
+        out["attempts"] = [
+            {k: v for k, v in asdict(a).items() if k not in ("id", "run_id")}
+            for a in leases.attempts(store.conn, run.id)
+        ]
         out.pop("config")
         if args.json:
             print(json.dumps(out))

@@ -22,9 +22,12 @@ of the episode files; :func:`recover` (``demobridge export lerobot --resume``) r
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import json
 import os
 import shutil
+from collections.abc import Iterator
 from pathlib import Path
 
 JOURNAL = ".demobridge_journal"
@@ -135,3 +138,26 @@ def recover(root: Path) -> bool:
     shutil.rmtree(journal)
     _fsync_dir(root)
     return True
+
+
+def lock_path(root: Path) -> Path:
+    """The lock file of the dataset at ``root``: beside it, since the dataset folder itself
+    may not exist yet when the first writer takes the lock."""
+    root = Path(root).absolute()
+    return root.parent / f".{root.name}.demobridge-lock"
+
+
+@contextlib.contextmanager
+def writer_lock(root: Path) -> Iterator[None]:
+    """Hold the dataset's one writer lock (an exclusive ``flock``): two processes appending to
+    one dataset (two batches on one store) take turns, episode by episode. The kernel drops
+    the lock when its process dies, so a killed writer never leaves it held; the next writer
+    then finds the killed one's journal and rolls it back (:func:`recover`)."""
+    path = lock_path(root)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(fd)  # closing the descriptor releases the lock

@@ -80,7 +80,9 @@ def export_rollouts(
     joint targets (``export.actions``); a rollout a mode cannot express is refused first.
     With ``resume``, episodes are appended to an existing dataset (rolling back first any
     episode a killed export left unfinished), rollouts already in it are skipped, and a root
-    without a dataset is created. Without it an existing dataset is an error.
+    without a dataset is created. Without it an existing dataset is an error. Processes
+    writing one dataset take turns (``journal.writer_lock``), each export seeing the
+    episodes the others wrote before it.
 
     Raises ``ExportError`` subclasses, before anything is written, for: no rollouts, a rollout
     that is not validated, an unknown camera, rollouts that cannot share one dataset, and a
@@ -89,50 +91,51 @@ def export_rollouts(
     or raises ``ProvenanceError`` naming the episodes without it.
     """
     root = Path(root)
-    names = rollout_names(rollouts, sources)
-    spec, fps, existing = prepare(
-        rollouts, names, repo_id, root, cameras, resume, image_size, environment_state,
-        control_mode, normalize_actions,
-    )  # fmt: skip
-    given = check_frames(rollouts, names, frames, spec)
+    with journal.writer_lock(root):  # one writer at a time: two batches may share a dataset
+        names = rollout_names(rollouts, sources)
+        spec, fps, existing = prepare(
+            rollouts, names, repo_id, root, cameras, resume, image_size, environment_state,
+            control_mode, normalize_actions,
+        )  # fmt: skip
+        given = check_frames(rollouts, names, frames, spec)
 
-    known = {rec["fingerprint"] for rec in load_provenance(root)} if existing else set()
-    start = time.perf_counter()
-    bytes_before = _dataset_bytes(root) if existing else 0
-    written = frame_count = skipped = 0
-    writer = _EpisodeWriter(repo_id, root, spec, fps, existing, streaming_encoding)
-    total = sum(r.num_steps for r in rollouts)
-    try:
-        with quiet_encoding(), tqdm(total=total, unit="frame", disable=not progress) as bar:
-            for rollout, name, images in zip(rollouts, names, given, strict=True):
-                bar.set_description(f"episode {written + skipped + 1}/{len(rollouts)}")
-                if fingerprint(rollout) in known:
-                    skipped += 1
-                    bar.update(rollout.num_steps)
-                    continue
-                writer.write(rollout, name, bar, images)
-                known.add(fingerprint(rollout))
-                written += 1
-                frame_count += rollout.num_steps
-    finally:
-        writer.close()
-    wall = time.perf_counter() - start
-    info = json.loads((root / INFO).read_text()) if (root / INFO).is_file() else {}
-    dataset_bytes = _dataset_bytes(root)
-    return ExportReport(
-        repo_id=repo_id,
-        root=root,
-        fps=fps,
-        cameras=spec.cameras,
-        episodes_written=written,
-        frames_written=frame_count,
-        episodes_skipped=skipped,
-        total_episodes=int(info.get("total_episodes", 0)),
-        total_frames=int(info.get("total_frames", 0)),
-        wall_time_s=wall,
-        bytes_written=dataset_bytes - bytes_before,
-        dataset_bytes=dataset_bytes,
-    )
+        known = {rec["fingerprint"] for rec in load_provenance(root)} if existing else set()
+        start = time.perf_counter()
+        bytes_before = _dataset_bytes(root) if existing else 0
+        written = frame_count = skipped = 0
+        writer = _EpisodeWriter(repo_id, root, spec, fps, existing, streaming_encoding)
+        total = sum(r.num_steps for r in rollouts)
+        try:
+            with quiet_encoding(), tqdm(total=total, unit="frame", disable=not progress) as bar:
+                for rollout, name, images in zip(rollouts, names, given, strict=True):
+                    bar.set_description(f"episode {written + skipped + 1}/{len(rollouts)}")
+                    if fingerprint(rollout) in known:
+                        skipped += 1
+                        bar.update(rollout.num_steps)
+                        continue
+                    writer.write(rollout, name, bar, images)
+                    known.add(fingerprint(rollout))
+                    written += 1
+                    frame_count += rollout.num_steps
+        finally:
+            writer.close()
+        wall = time.perf_counter() - start
+        info = json.loads((root / INFO).read_text()) if (root / INFO).is_file() else {}
+        dataset_bytes = _dataset_bytes(root)
+        return ExportReport(
+            repo_id=repo_id,
+            root=root,
+            fps=fps,
+            cameras=spec.cameras,
+            episodes_written=written,
+            frames_written=frame_count,
+            episodes_skipped=skipped,
+            total_episodes=int(info.get("total_episodes", 0)),
+            total_frames=int(info.get("total_frames", 0)),
+            wall_time_s=wall,
+            bytes_written=dataset_bytes - bytes_before,
+            dataset_bytes=dataset_bytes,
+        )
 
 
 class _EpisodeWriter:

@@ -14,6 +14,7 @@ address fails in seconds with the address in the message).
 
 from __future__ import annotations
 
+import itertools
 import os
 import socket
 from collections.abc import Iterable, Iterator
@@ -101,7 +102,8 @@ class RayPool:
 
     def imap(self, jobs: Iterable[Job]) -> Iterator[JobResult]:
         ray = self.ray
-        queue = list(jobs)
+        source = iter(jobs)  # pulled only when a worker has room: a batch claims a run's
+        queue = list(itertools.islice(source, 1))  # lease just before it goes out
         load = [0] * self.workers
         pending: dict[Any, tuple[int, Job]] = {}
         while queue or pending:
@@ -113,6 +115,9 @@ class RayPool:
                 pending[self.actors[index].run.remote(job)] = (index, job)
                 load[index] += 1
                 self.held[index].add(job.scene_key)
+                queue.extend(itertools.islice(source, 1))
+            if not pending:
+                break
             done, _ = ray.wait(list(pending), num_returns=1)
             index, job = pending.pop(done[0])
             load[index] -= 1

@@ -45,14 +45,18 @@ class DatasetSink:
     def __post_init__(self) -> None:
         from export.checks import check_dataset_root
 
+        self._new_row = False  # this sink recorded the dataset (dropped again if refused)
         if self.store is not None:
             known = {Path(d.root) for d in self.store.datasets()}
             self.resume = self.resume or self.root.resolve() in known
+            self._new_row = self.root.resolve() not in known
         check_dataset_root(self.root, self.repo_id, self.resume)  # before any work
         if self.store is not None:
             self.dataset_id = self.store.add_dataset(
                 self.repo_id, self.root, list(self.cameras), self.image_size
             )
+            # The store's dataset now: another batch on this store may create it first.
+            self.resume = True
 
     def append(
         self,
@@ -101,23 +105,9 @@ class DatasetSink:
         if store is None or self.dataset_id is None:
             return []
         from export import journal
-        from export.provenance import load_provenance
 
-        if (self.root / "meta" / "info.json").is_file():
-            journal.recover(self.root)
-            by_dir = {str(Path(r.run_dir).resolve()): r.id for r in store.runs() if r.run_dir}
-            recorded = store.exported_runs(self.dataset_id)
-            for record in load_provenance(self.root):
-                run_id = by_dir.get(str(Path(str(record.get("source"))).resolve()))
-                if run_id is not None and run_id not in recorded:
-                    try:
-                        store.record_episode(
-                            self.dataset_id, int(record["episode_index"]), run_id,
-                            record["fingerprint"],
-                        )  # fmt: skip
-                    except sqlite3.IntegrityError:
-                        continue
-                    recorded.add(run_id)
+        with journal.writer_lock(self.root):  # no other batch is mid-episode while we look
+            self._record_unlisted(store)
         exported = store.exported_runs(self.dataset_id)
         todo = [
             r for r in store.runs(status="validated")
@@ -127,6 +117,8 @@ class DatasetSink:
         for run in todo:  # a folder gone or changed since its run was recorded: refused
             problems = run_problems(store, run)
             if problems:
+                if self._new_row and store.drop_dataset_if_empty(self.dataset_id):
+                    self.dataset_id = None  # refused before anything was written: no row
                 raise StoreError(
                     f"run {run.id}: {'; '.join(problems)}; see `demobridge store check`, and "
                     f"keep it out with `demobridge store reject {run.id}`"
@@ -136,3 +128,26 @@ class DatasetSink:
             rollout = load_rollout(Path(str(run.run_dir)) / "rollout.npz")
             self.append(rollout, str(Path(str(run.run_dir)).resolve()), run_id=run.id)
         return [r.id for r in todo]
+
+    def _record_unlisted(self, store: Store) -> None:
+        """Roll back an episode a killed writer left half-done, then record the dataset's
+        episodes that the store lacks (matched to their runs by the run folder)."""
+        from export import journal
+        from export.provenance import load_provenance
+
+        if not (self.root / "meta" / "info.json").is_file():
+            return
+        journal.recover(self.root)
+        by_dir = {str(Path(r.run_dir).resolve()): r.id for r in store.runs() if r.run_dir}
+        recorded = store.exported_runs(self.dataset_id or 0)
+        for record in load_provenance(self.root):
+            run_id = by_dir.get(str(Path(str(record.get("source"))).resolve()))
+            if run_id is not None and run_id not in recorded:
+                try:
+                    store.record_episode(
+                        self.dataset_id or 0, int(record["episode_index"]), run_id,
+                        record["fingerprint"],
+                    )  # fmt: skip
+                except sqlite3.IntegrityError:
+                    continue
+                recorded.add(run_id)

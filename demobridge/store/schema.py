@@ -8,12 +8,14 @@ a store is never left half-migrated. A store written by a newer DemoBridge (a ve
 
 from __future__ import annotations
 
+import contextlib
 import sqlite3
+from collections.abc import Iterator
 from pathlib import Path
 
 from demobridge.store.rows import STORE_FILE, DamagedStoreError, StoreError
 
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 
 _V1 = """
 CREATE TABLE scenes (
@@ -92,7 +94,36 @@ CREATE TABLE run_files (
 );
 """
 
-MIGRATIONS: dict[int, str] = {0: _V1, 1: _V2}
+# Version 3: leases (demobridge.store.leases). A batch holds a lease on each run it works
+# on, renewed by a heartbeat; another batch takes the run only once the lease has expired.
+# ``attempts`` keeps every claim: who, when, the last heartbeat and how it ended.
+_V3 = """
+CREATE TABLE leases (
+    run_id INTEGER PRIMARY KEY REFERENCES runs(id),
+    batch TEXT NOT NULL,                -- the owner: a fresh id per batch driver
+    host TEXT NOT NULL,
+    pid INTEGER NOT NULL,
+    acquired REAL NOT NULL,
+    heartbeat REAL NOT NULL,            -- the last renewal (time.time())
+    expires REAL NOT NULL               -- heartbeat + batch_lease_s
+);
+CREATE INDEX leases_batch ON leases (batch);
+CREATE TABLE attempts (
+    id INTEGER PRIMARY KEY,
+    run_id INTEGER NOT NULL REFERENCES runs(id),
+    batch TEXT NOT NULL,
+    host TEXT NOT NULL,
+    pid INTEGER NOT NULL,
+    started REAL NOT NULL,
+    heartbeat REAL NOT NULL,
+    expires REAL NOT NULL,
+    ended REAL,                         -- NULL: live, or its driver was killed
+    outcome TEXT                        -- validated, failed, error, interrupted, lease expired
+);
+CREATE INDEX attempts_run ON attempts (run_id);
+"""
+
+MIGRATIONS: dict[int, str] = {0: _V1, 1: _V2, 2: _V3}
 
 
 def version(conn: sqlite3.Connection) -> int:
@@ -125,6 +156,19 @@ def _statements(script: str) -> list[str]:
     """The statements of a migration script (``executescript`` would commit on its own)."""
     lines = [line.split("--", 1)[0] for line in script.splitlines()]
     return [s.strip() for s in "\n".join(lines).split(";") if s.strip()]
+
+
+@contextlib.contextmanager
+def transaction(conn: sqlite3.Connection) -> Iterator[sqlite3.Connection]:
+    """One write transaction, taken at once (``BEGIN IMMEDIATE``): concurrent writers wait
+    for each other instead of failing on a lock upgrade halfway through."""
+    conn.execute("BEGIN IMMEDIATE")
+    try:
+        yield conn
+    except BaseException:
+        conn.execute("ROLLBACK")
+        raise
+    conn.execute("COMMIT")
 
 
 def connect(path: Path) -> sqlite3.Connection:

@@ -16,11 +16,12 @@ import contextlib
 import json
 import sqlite3
 import time
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+import demobridge.store.leases as leases
 import demobridge.store.manifest as manifest
+from demobridge.store.leases import Owner
 from demobridge.store.rows import (
     FINISHED,
     RUN_KINDS,
@@ -35,7 +36,7 @@ from demobridge.store.rows import (
     find_store,
     run_row,
 )
-from demobridge.store.schema import check_health, check_version, connect, migrate
+from demobridge.store.schema import check_health, check_version, connect, migrate, transaction
 
 __all__ = [
     "FINISHED",
@@ -122,15 +123,8 @@ class Store:
     def demos_dir(self) -> Path:
         return self.root / "demos"
 
-    @contextlib.contextmanager
-    def _tx(self) -> Iterator[sqlite3.Connection]:
-        self.conn.execute("BEGIN IMMEDIATE")
-        try:
-            yield self.conn
-        except BaseException:
-            self.conn.execute("ROLLBACK")
-            raise
-        self.conn.execute("COMMIT")
+    def _tx(self) -> contextlib.AbstractContextManager[sqlite3.Connection]:
+        return transaction(self.conn)
 
     # ---------------------------------------------------------------- scenes and demos
     def add_scene(self, name: str, env_id: str, spec_path: str | None = None) -> int:
@@ -188,12 +182,10 @@ class Store:
 
     def demos(self, scene: str | None = None) -> list[sqlite3.Row]:
         query = (
-            "SELECT demos.*, scenes.name AS scene FROM demos "
-            "JOIN scenes ON scenes.id = demos.scene_id"
+            "SELECT demos.*, scenes.name AS scene FROM demos JOIN scenes ON scenes.id = scene_id"
         )
-        if scene is None:
-            return list(self.conn.execute(query + " ORDER BY demos.id"))
-        return list(self.conn.execute(query + " WHERE scenes.name = ? ORDER BY demos.id", (scene,)))
+        where, args = (" WHERE scenes.name = ?", (scene,)) if scene is not None else ("", ())
+        return list(self.conn.execute(query + where + " ORDER BY demos.id", args))
 
     def scenes(self) -> list[sqlite3.Row]:
         return list(self.conn.execute("SELECT * FROM scenes ORDER BY id"))
@@ -231,12 +223,17 @@ class Store:
             return run_id, True
 
     def start_run(self, run_id: int, worker: str = "") -> None:
+        """Mark a run started outside any batch (``demobridge retarget --store``)."""
         with self._tx() as c:
             c.execute(
                 "UPDATE runs SET status = 'running', tries = tries + 1, started = ?, worker = ? "
                 "WHERE id = ?",
                 (time.time(), worker, run_id),
             )
+
+    def claim(self, run_id: int, owner: Owner, lease_s: float) -> bool:
+        """Lease ``run_id`` to a batch (:func:`demobridge.store.leases.claim`)."""
+        return leases.claim(self.conn, run_id, owner, lease_s)
 
     def finish_run(
         self,
@@ -248,7 +245,10 @@ class Store:
         attempts: int | None = None,
         times: dict[str, float] | None = None,
         worker: str | None = None,
+        owner: Owner | None = None,
     ) -> None:
+        """Record a run's outcome (its folder is written before this); ``owner``'s lease on
+        it, if any, is released in the same transaction."""
         if status not in STATUSES:
             raise StoreError(f"unknown run status {status!r}; valid: {', '.join(STATUSES)}")
         with self._tx() as c:
@@ -258,17 +258,15 @@ class Store:
                 (status, stage, failure, attempts, json.dumps(times or {}), worker,
                  time.time(), run_id),
             )  # fmt: skip
+            if owner is not None:
+                leases.release(c, run_id, owner, status)
         manifest.record_files(self.conn, run_id)  # the folder is written before this
 
     def requeue_unfinished(self, run_ids: list[int] | None = None) -> int:
-        """Runs left 'running' or 'error' by a killed driver or worker go back to 'pending'."""
-        where = "status IN ('running', 'error')"
-        args: list[Any] = []
-        if run_ids is not None:
-            where += f" AND id IN ({','.join('?' * len(run_ids))})"
-            args = list(run_ids)
+        """Runs a killed driver or a lost worker left 'running' or 'error', and that no live
+        lease holds, go back to 'pending'."""
         with self._tx() as c:
-            return c.execute(f"UPDATE runs SET status = 'pending' WHERE {where}", args).rowcount
+            return leases.requeue_unfinished(c, run_ids)
 
     def set_rejected(self, run_id: int, rejected: bool = True) -> None:
         self.run(run_id)  # raises for an unknown id
@@ -322,14 +320,21 @@ class Store:
                     "or export to another --root"
                 )
             return int(row["id"])
-        with self._tx() as c:
-            cur = c.execute(
-                "INSERT INTO datasets (repo_id, root, cameras, image_size, created) "
+        with self._tx() as c:  # OR IGNORE: another batch may record it at the same moment
+            c.execute(
+                "INSERT OR IGNORE INTO datasets (repo_id, root, cameras, image_size, created) "
                 "VALUES (?, ?, ?, ?, ?)",
                 (repo_id, str(root), json.dumps(list(cameras)), json.dumps(list(image_size)),
                  time.time()),
             )  # fmt: skip
-            return int(cur.lastrowid or 0)
+            row = c.execute("SELECT id FROM datasets WHERE root = ?", (str(root),)).fetchone()
+            return int(row["id"])
+
+    def drop_dataset_if_empty(self, dataset_id: int) -> bool:
+        """Forget a dataset row no episode refers to (an export refused before writing)."""
+        with self._tx() as c:
+            sql = "DELETE FROM datasets WHERE id = ? AND NOT EXISTS (SELECT 1 FROM episodes e "
+            return c.execute(sql + "WHERE e.dataset_id = ?)", (dataset_id,) * 2).rowcount > 0
 
     def datasets(self) -> list[DatasetRow]:
         rows = self.conn.execute(

@@ -114,6 +114,7 @@ def test_a_missing_run_folder_is_named(tmp_path: Path, capsys) -> None:
         sink = DatasetSink(tmp_path / "ds", "t/ds", ["front"], (48, 48), False, store)
         with pytest.raises(StoreError, match=f"run {ids[1]}: folder runs/{ids[1]:06d} missing"):
             sink.reconcile()
+        assert store.datasets() == []  # the refused export left no empty dataset row
 
 
 def test_an_altered_run_file_is_named_and_not_exported(tmp_path: Path, capsys) -> None:
@@ -208,7 +209,9 @@ def test_a_version_1_store_is_migrated_and_its_old_runs_checked_without_hashes(
 ) -> None:
     root, ids = _store_with_runs(tmp_path, n=2)
     conn = sqlite3.connect(root / STORE_FILE)
-    conn.executescript("DROP TABLE run_files; PRAGMA user_version = 1;")  # as version 1 left it
+    conn.executescript(  # as version 1 left it
+        "DROP TABLE run_files; DROP TABLE leases; DROP TABLE attempts; PRAGMA user_version = 1;"
+    )
     conn.close()
     (root / "runs" / f"{ids[0]:06d}" / "report.json").unlink()  # no hash: not noticed
     (root / "runs" / f"{ids[1]:06d}" / "rollout.npz").unlink()  # a validated run's rollout
