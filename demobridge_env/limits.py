@@ -43,7 +43,9 @@ class Limits:
     max_problems_listed: int = 50  # problems shown in one error message
     max_value_chars: int = 80  # characters of a bad value shown in a message
     max_queued_jobs: int = 32  # UI jobs queued or running at once (``demobridge ui``)
+    max_kept_jobs: int = 200  # finished UI jobs kept for the Jobs page; older ones dropped
     retarget_timeout_s: float = 3600.0  # wall time of one retarget (``--timeout``)
+    batch_lease_s: float = 60.0  # a batch's lease on a run, renewed every sixth of it
 
     def __post_init__(self) -> None:
         bad = [f"{f.name} must be > 0, got {getattr(self, f.name)}" for f in fields(self)

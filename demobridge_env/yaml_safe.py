@@ -15,6 +15,8 @@ own pure-Python scanner where libyaml is missing), with a composer of our own th
   aliases counts those again), and refuses above ``max_yaml_aliases``, so a billion-laughs
   bomb stops after a few hundred events instead of expanding;
 - refuses mappings and lists nested deeper than ``max_nesting_depth`` before recursing;
+- refuses an alias to a mapping or list that contains it (``&a [*a]``): such a document
+  would build a structure that holds itself, on which any walk over it never ends;
 - reports a value its constructor cannot build (a 5000-digit integer, ``2001-02-30``,
   ``!!int abc``) as a YAML error at its line instead of a bare ``ValueError``.
 
@@ -100,6 +102,7 @@ class BoundedLoader(
         self._alias_uses = 0
         self._depth = 0
         self._inner_uses: dict[int, int] = {}  # id(node) -> alias uses inside it, expanded
+        self._open: set[str] = set()  # anchors of the collections being composed
 
     def compose_node(self, parent: yaml.Node | None, index: Any) -> yaml.Node | None:
         self._nodes += 1
@@ -112,6 +115,12 @@ class BoundedLoader(
         if self.check_event(yaml.AliasEvent):
             event = self.peek_event()
             target = self.anchors.get(event.anchor)
+            if event.anchor in self._open:
+                raise yaml.composer.ComposerError(
+                    None, None, f"alias *{str(event.anchor)[:20]} is inside the list or mapping "
+                    "it refers to",
+                    event.start_mark,
+                )  # fmt: skip
             if target is not None:
                 self._alias_uses += 1 + self._inner_uses.get(id(target), 0)
                 if self._alias_uses > self._max_aliases:
@@ -128,11 +137,15 @@ class BoundedLoader(
                 f"nested deeper than {self._max_depth} ({limit_hint('max_nesting_depth')})"
             )
         before = self._alias_uses
+        anchor = self.peek_event().anchor if collection else None
         self._depth += collection
+        if anchor is not None:
+            self._open.add(anchor)
         try:
             node = super().compose_node(parent, index)
         finally:
             self._depth -= collection
+            self._open.discard(anchor or "")
         if self._alias_uses > before:
             self._inner_uses[id(node)] = self._alias_uses - before
         return node

@@ -13,7 +13,9 @@ reading its result (``--json``). At most ``parallel`` jobs run at once; the rest
 One click starts one job: a job whose key (by default its title and command lines) equals
 that of a job still queued or running is not started again; :meth:`JobRunner.start` returns
 the live one. At most ``max_queued_jobs`` (``demobridge_env.limits``) are queued or running
-at once; past that :class:`JobQueueFull` refuses the new one.
+at once; past that :class:`JobQueueFull` refuses the new one. Finished jobs are kept for the
+Jobs page, the newest ``max_kept_jobs`` of them: starting a job drops the oldest past that, so
+a server left running for weeks does not grow without bound.
 """
 
 from __future__ import annotations
@@ -159,11 +161,18 @@ class JobRunner:
                 )
             job = Job(next(self._ids), title, list(steps), on_done=on_done, ok_codes=ok_codes,
                       key=key)  # fmt: skip
+            self._drop_finished(keep=limits().max_kept_jobs)
             self.jobs[job.id] = job
         if self._parallel > 0:
             name = f"job-{job.id}"
             threading.Thread(target=self._run, args=(job,), daemon=True, name=name).start()
         return job
+
+    def _drop_finished(self, keep: int) -> None:
+        """Forget all but the newest ``keep`` finished jobs (under ``self._lock``)."""
+        over = sorted(j.id for j in self.jobs.values() if j.over)
+        for job_id in over[: max(len(over) - keep, 0)]:
+            del self.jobs[job_id]
 
     def get(self, job_id: int) -> Job | None:
         return self.jobs.get(job_id)

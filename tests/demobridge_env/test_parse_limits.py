@@ -74,6 +74,26 @@ def test_yaml_nested_past_libyaml_depth_names_the_limit() -> None:
         parse_yaml("[" * 5000 + "]" * 5000, "x", DemoBridgeError)
 
 
+@pytest.mark.parametrize(
+    ("text", "where"),
+    [
+        ("a: &x [1, *x]", "x:1:11"),
+        ("&m {k: *m}", "x:1:8"),
+        ("- &x [1]\n- [*x, &z {a: [*z]}]", "x:2:"),
+    ],
+)
+def test_a_list_or_mapping_that_holds_itself_is_refused_at_the_alias(text: str, where: str) -> None:
+    with pytest.raises(
+        DemoBridgeError, match=f"{where}.*is inside the list or mapping it refers to"
+    ):
+        parse_yaml(text, "x", DemoBridgeError)
+
+
+def test_aliases_to_finished_nodes_still_share_them() -> None:
+    data = parse_yaml("a: &x [1, 2]\nb: *x\nc: [*x, {d: *x}]\n", "x", DemoBridgeError)
+    assert data == {"a": [1, 2], "b": [1, 2], "c": [[1, 2], {"d": [1, 2]}]}
+
+
 def test_json_value_count_depth_and_strings_are_checked_before_parsing() -> None:
     with pytest.raises(ResourceLimitError, match=r"JSON values .* 8,000,00\d.*max_json_values"):
         check_json("[" + "1," * 8_000_000 + "1]", "x")

@@ -153,6 +153,26 @@ def test_a_job_streams_progress_and_lines_and_reports_failure(tmp_path: Path) ->
     assert snap["next"] == len(done.events) and len(snap["events"]) == len(done.events) - 2
 
 
+def test_only_the_newest_finished_jobs_are_kept_and_live_ones_never_dropped(
+    tmp_path: Path,
+) -> None:
+    from demobridge_env.limits import override_limits
+
+    runner = JobRunner(tmp_path, parallel=1)
+    with override_limits(max_kept_jobs=2):
+        done = [runner.wait(runner.start(f"job {i}", [[sys.executable, "-c", "pass"]]).id, 30)
+                for i in range(4)]  # fmt: skip
+        assert [j.status for j in done] == ["done"] * 4
+        held = JobRunner(tmp_path, parallel=0)  # nothing runs: every job stays queued
+        queued = [held.start(f"q {i}", [[sys.executable, "-c", "pass"]]) for i in range(4)]
+        assert len(held.all()) == 4 and not any(j.over for j in queued)
+        latest = runner.start("job 4", [[sys.executable, "-c", "pass"]])
+        runner.wait(latest.id, 30)
+    kept = [j.id for j in runner.all()]
+    assert kept == [latest.id, done[3].id, done[2].id]  # two finished kept, then the new one
+    assert runner.get(done[0].id) is None
+
+
 def test_a_prepare_step_runs_between_commands_and_stops_the_job_when_it_fails(
     tmp_path: Path,
 ) -> None:
