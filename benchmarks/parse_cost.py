@@ -80,6 +80,23 @@ def _npz_cases(folder: Path) -> dict[str, Path]:
         with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as zf:
             zf.writestr("t.npy", member)
         out[name] = path
+    # Decompression bombs: 500 MB of zeros under a wrong shape (refused from its header), and
+    # 250 objects' tracks of 100,000 frames in valid shapes (1.4 GB inflated, within limits).
+    for name, members in (
+        ("npz bomb: 500 MB as hand_keypoints (100000, 630)", [("hand_keypoints", (100_000, 630))]),
+        ("npz bomb: 250 object tracks of 100,000 frames",
+         [(f"object_pose/o{i}", (100_000, 7)) for i in range(250)]),
+    ):  # fmt: skip
+        path = folder / (name.split(":")[0].replace(" ", "_") + f"{len(members)}.npz")
+        with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED, compresslevel=1) as zf:
+            for key, shape in members:
+                with zf.open(f"{key}.npy", "w", force_zip64=True) as f:
+                    f.write(_npz_header(shape))
+                    whole, rest = divmod(8 * shape[0] * shape[1], MB)
+                    for _ in range(whole):
+                        f.write(bytes(MB))
+                    f.write(bytes(rest))
+        out[name] = path
     many = folder / "many_members.npz"
     with zipfile.ZipFile(many, "w", zipfile.ZIP_STORED) as zf:
         buf = io.BytesIO()

@@ -49,6 +49,11 @@ _HEADER_KEYS = (
 )
 _TRACK_KEYS = ("t", "hand_keypoints", "wrist_pose", "hand_valid")
 _OBJECT_PREFIXES = ("object_pose/", "object_valid/")
+# Each demo array's shape after its frame axis (``object_*/`` for every object's).
+_FRAME_SHAPES: dict[str, tuple[int, ...]] = {
+    "t": (), "hand_valid": (), "hand_keypoints": (NUM_HAND_KEYPOINTS, 3), "wrist_pose": (7,),
+    "object_pose/": (7,), "object_valid/": (),
+}  # fmt: skip
 _MAX_LISTED_FRAMES = 5
 
 
@@ -210,6 +215,31 @@ def object_names_in(arrays: Mapping[str, NDArray[Any]]) -> tuple[str, ...]:
     return tuple(dict.fromkeys(names))
 
 
+def _unknown_array() -> str:
+    valid = ", ".join(("header", *_TRACK_KEYS, "object_pose/<name>", "object_valid/<name>"))
+    return f"unknown array; valid arrays: {valid}"
+
+
+def member_problem(key: str, shape: tuple[int, ...], dtype: np.dtype[Any]) -> str | None:
+    """Before a demo array is read: why it is not read, if its name, declared shape or dtype
+    is not a demo array's (so a 4 GB array under a wrong name or shape is never inflated)."""
+    if key == "header":
+        return None
+    kind = key.split("/", 1)[0] + "/" if key.startswith(_OBJECT_PREFIXES) else key
+    frame = _FRAME_SHAPES.get(kind)
+    if frame is None:
+        return _unknown_array() + " (not read)"
+    mask = kind in ("hand_valid", "object_valid/")
+    what = "bool" if mask else "real numbers"
+    if len(shape) != 1 + len(frame) or shape[1:] != frame or (dtype.kind == "b") != mask:
+        expected = "(T, " + ", ".join(str(n) for n in frame) + ")" if frame else "(T,)"
+        return (
+            f"expected shape {expected} of {what}, the file declares shape {shape} of dtype "
+            f"{dtype} (not read)"
+        )
+    return None
+
+
 def check_array_names(
     p: Problems, arrays: Mapping[str, NDArray[Any]], names: Sequence[str], names_known: bool
 ) -> None:
@@ -225,8 +255,7 @@ def check_array_names(
                 key, f"object {short_repr(name)} is not listed in header.objects (listed: {listed})"
             )
         else:
-            valid = ", ".join(("header", *_TRACK_KEYS, "object_pose/<name>", "object_valid/<name>"))
-            p.add(key, f"unknown array; valid arrays: {valid}")
+            p.add(key, _unknown_array())
 
 
 def check_fps(p: Problems, key: str, fps: Any) -> float | None:

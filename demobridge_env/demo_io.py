@@ -70,6 +70,7 @@ from demobridge_env.demo_checks import (  # noqa: F401 (re-exported)
     check_header,
     check_tracks,
     is_plain_text,
+    member_problem,
     object_names_in,
 )
 from demobridge_env.errors import InvalidDemoError
@@ -128,7 +129,7 @@ def load_demo(path: str | Path) -> Demo:
     """Read and validate a demo file; raises ``InvalidDemoError`` listing every problem."""
     path = Path(path)
     p = Problems(str(path))
-    arrays = read_npz(path, p.source, p.add)
+    arrays = read_npz(path, p.source, p.add, check_member=member_problem)
     header = check_header(p, arrays)
     names = header.objects if header.objects is not None else object_names_in(arrays)
     check_array_names(p, arrays, names, header.objects is not None)

@@ -119,11 +119,17 @@ def open_input(path: Path, source: str, what: str) -> IO[bytes]:
 
 
 def read_npz(
-    path: Path, source: str, report: Report, what: str = "demo file"
+    path: Path,
+    source: str,
+    report: Report,
+    what: str = "demo file",
+    check_member: Callable[[str, tuple[int, ...], np.dtype[Any]], str | None] | None = None,
 ) -> dict[str, NDArray[Any]]:
     """Every readable array of an ``.npz``, keyed by name; tells ``report`` about the others.
 
-    Raises ``InvalidDemoError`` if the file is missing or no zip archive, ``ResourceLimitError``
+    ``check_member(key, declared shape, dtype)`` may refuse a member from its header alone
+    (its problem is reported and the member is never inflated). Raises ``InvalidDemoError``
+    if the file is missing or no zip archive, ``ResourceLimitError``
     if a declared size is over a limit, before anything is allocated from it.
     """
     with open_input(path, source, what) as f:
@@ -147,6 +153,9 @@ def read_npz(
             arrays = {}
             for m in members:
                 if not _check_member_size(m, report):
+                    continue
+                if check_member is not None and (problem := check_member(m.key, m.shape, m.dtype)):
+                    report(m.key, problem)
                     continue
                 arr = _read_array(archive, m, report)
                 if arr is not None:

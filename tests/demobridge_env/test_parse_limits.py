@@ -158,6 +158,32 @@ def test_an_npz_with_20000_members_is_refused_from_its_directory_size(tmp_path: 
         load_demo(path)
 
 
+def test_a_compressed_array_of_the_wrong_shape_or_name_is_refused_before_it_is_inflated(
+    tmp_path: Path,
+) -> None:
+    path = tmp_path / "bomb.npz"
+    rows, cols = 100_000, 630  # 504 MB of zeros in a 0.5 MB file, under every size limit
+    header = f"{{'descr': '<f8', 'fortran_order': False, 'shape': ({rows}, {cols}), }}"
+    header += " " * (63 - (len(header) + 12) % 64) + "\n"
+    npy = b"\x93NUMPY\x02\x00" + len(header).to_bytes(4, "little") + header.encode()
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED, compresslevel=1) as zf:
+        for key in ("hand_keypoints", "extra"):
+            with zf.open(f"{key}.npy", "w", force_zip64=True) as f:
+                f.write(npy)
+                whole, rest = divmod(rows * cols * 8, MB)
+                for _ in range(whole):
+                    f.write(bytes(MB))
+                f.write(bytes(rest))
+    with pytest.raises(DemoBridgeError) as caught:
+        load_demo(path)
+    text = str(caught.value)
+    assert (
+        "hand_keypoints: expected shape (T, 21, 3) of real numbers, the file declares shape "
+        f"({rows}, {cols}) of dtype float64 (not read)"
+    ) in text
+    assert "extra: unknown array; valid arrays: header, t, " in text and "(not read)" in text
+
+
 def test_a_track_listing_more_entries_than_max_frames_is_refused_before_they_are_checked(
     tmp_path: Path,
 ) -> None:

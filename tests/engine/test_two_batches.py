@@ -18,6 +18,7 @@ trials; the issue's figure is 10:
 
 from __future__ import annotations
 
+import itertools
 import os
 import random
 import signal
@@ -102,7 +103,7 @@ def _check_no_overlap(store: Store) -> None:
         by_run.setdefault(attempt.run_id, []).append(attempt)
     for run_id, tries in by_run.items():
         tries.sort(key=lambda t: t.started)
-        for before, after in zip(tries, tries[1:], strict=False):
+        for before, after in itertools.pairwise(tries):
             free_from = before.ended if before.ended is not None else before.expires
             assert after.started >= free_from, (run_id, before, after)  # no live-lease overlap
         assert store.run(run_id).tries == len(tries)
@@ -145,3 +146,9 @@ def test_two_batches_on_one_store_with_kills(tmp_path: Path) -> None:
             _check_no_overlap(store)
     assert shared >= 1  # the batches ran side by side, not one after the other
     _check_exactly_once(project)
+    with Store.open(project) as store:  # the figures for the record (pytest -s shows them)
+        tries = leases.attempts(store.conn)
+        outcomes = {o: sum(t.outcome == o for t in tries) for o in {t.outcome for t in tries}}
+        print(f"\n{TRIALS} trials, {len(store.runs())} runs, {len(store.episodes())} episodes, "
+              f"{len(tries)} attempts by {len({t.batch for t in tries})} batches: {outcomes}; "
+              f"trials where both batches ran runs: {shared}")  # fmt: skip
