@@ -14,6 +14,7 @@ more than ``depth_edge_m`` and keeps the connected piece under the prompt.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -26,7 +27,8 @@ from numpy.typing import NDArray
 from demobridge_env.errors import ResourceLimitError
 from demobridge_env.json_safe import read_json_file
 from demobridge_env.limits import limit_hint, limits
-from demobridge_env.scene.fields import NAME_PATTERN
+from demobridge_env.scene.fields import MAX_NAME_CHARS, NAME_PATTERN
+from demobridge_env.yaml_safe import cap_problems, shorten, shorten_text
 from perception.config import MaskConfig
 from perception.errors import PromptError, SegmentationError
 
@@ -58,13 +60,21 @@ def _ints(values: object, n: int, where: str) -> tuple[int, ...]:
         and len(values) == n
         and all(isinstance(v, int | float) and not isinstance(v, bool) for v in values)
     ):
-        raise PromptError(f"{where}: expected {n} numbers, got {str(values)[:80]}")
+        raise PromptError(f"{where}: expected {n} numbers, got {shorten(values)}")
+    if not all(isinstance(v, int) or math.isfinite(v) for v in values):
+        raise PromptError(f"{where}: expected {n} finite numbers (pixels), got {shorten(values)}")
     return tuple(round(v) for v in values)
 
 
 def _prompt(name: str, raw: object, where: str) -> Prompt:
     if not isinstance(name, str) or not NAME_PATTERN.fullmatch(name):
-        raise PromptError(f"{where}: object names are letters, digits, _ . or -, got {name!r}")
+        raise PromptError(
+            f"{where}: object names are letters, digits, _ . or -, got {shorten(name)}"
+        )
+    if len(name) > MAX_NAME_CHARS:
+        raise PromptError(
+            f"{where}: object names are at most {MAX_NAME_CHARS} characters, got {len(name):,}"
+        )
     if not isinstance(raw, dict) or len(raw) != 1 or next(iter(raw)) not in ("box", "click"):
         raise PromptError(f"{where}: give exactly one of box: [x0, y0, x1, y1] or click: [x, y]")
     if "box" in raw:
@@ -93,7 +103,8 @@ def load_prompts(path: str | Path) -> tuple[int, list[Prompt]]:
             f"{path}: {len(data['objects']):,} objects prompted, over the limit of "
             f"{limits().max_objects:,} ({limit_hint('max_objects')})"
         )
-    prompts = [_prompt(n, raw, f"{path}: objects.{n}") for n, raw in data["objects"].items()]
+    objects = data["objects"].items()
+    prompts = [_prompt(n, raw, f"{path}: objects.{shorten_text(n)}") for n, raw in objects]
     if not prompts:
         raise PromptError(f"{path}: no objects prompted")
     return frame, prompts
@@ -103,11 +114,12 @@ def parse_prompt_arg(text: str) -> Prompt:
     """``NAME=box:x0,y0,x1,y1`` or ``NAME=click:x,y``."""
     name, _, rest = text.partition("=")
     kind, _, numbers = rest.partition(":")
+    where = f"--prompt {shorten(text)}"
     try:
         values = [float(v) for v in numbers.split(",")]
     except ValueError:
-        raise PromptError(f"--prompt {text!r}: numbers expected after {kind}:") from None
-    return _prompt(name, {kind: values}, f"--prompt {text!r}")
+        raise PromptError(f"{where}: numbers expected after {shorten_text(kind)}:") from None
+    return _prompt(name, {kind: values}, where)
 
 
 def check_prompts(prompts: Sequence[Prompt], size: tuple[int, int]) -> None:
@@ -118,13 +130,14 @@ def check_prompts(prompts: Sequence[Prompt], size: tuple[int, int]) -> None:
         pts = [p.click] if p.click is not None else [p.box[:2], p.box[2:]] if p.box else []
         for x, y in pts:
             if not (0 <= x < w and 0 <= y < h):
-                problems.append(f"{p.name}: ({x}, {y}) is outside the {w}x{h} px image")
+                point = f"({shorten(x)}, {shorten(y)})"
+                problems.append(f"{p.name}: {point} is outside the {w}x{h} px image")
     names = [p.name for p in prompts]
     dupes = sorted({n for n in names if names.count(n) > 1})
     if dupes:
         problems.append(f"objects prompted twice: {', '.join(dupes)}")
     if problems:
-        raise PromptError("bad prompt: " + "; ".join(problems))
+        raise PromptError("bad prompt: " + "; ".join(cap_problems(problems)))
 
 
 class MaskBackend(Protocol):
