@@ -61,8 +61,8 @@ endif
 
 test: lint docs test-fast test-slow
 
-# A long seeded fuzz run of the scene, demo, config, camera and CLI readers and of the UI's HTTP
-# routes (10,000 inputs per target).
+# A long seeded fuzz run of the scene, demo, config, camera, prompt (JSON and --prompt), image
+# folder (stereo, RGB-D) and CLI readers and of the UI's HTTP routes (10,000 inputs per target).
 fuzz: $(STAMP)
 	DEMOBRIDGE_FUZZ_EXAMPLES=$${DEMOBRIDGE_FUZZ_EXAMPLES:-10000} DEMOBRIDGE_FUZZ_DEADLINE_S=10 \
 	  $(PY) -m pytest -q -s -p no:randomly --hypothesis-show-statistics tests/fuzz

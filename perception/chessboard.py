@@ -16,7 +16,7 @@ from numpy.typing import NDArray
 
 from perception.calibration import StereoCalibration
 from perception.errors import CalibrationError, RecordingError
-from perception.recording import image_paths
+from perception.recording import decode_image, image_paths
 
 MIN_PAIRS = 3
 _SUBPIX = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 30, 1e-3)
@@ -59,10 +59,7 @@ def _corners(gray: NDArray[np.uint8], board: tuple[int, int]) -> NDArray[np.floa
 
 
 def _gray(path: Path) -> NDArray[np.uint8]:
-    img = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
-    if img is None:
-        raise RecordingError(f"{path}: not a readable image")
-    return np.asarray(img, dtype=np.uint8)
+    return np.asarray(decode_image(path, cv2.IMREAD_GRAYSCALE), dtype=np.uint8)
 
 
 def calibrate_stereo(

@@ -12,8 +12,8 @@ intrinsics.
   neighbour (no depth is invented between a surface and what lies behind it).
 
 ``open_rgbd`` checks everything before any work: both streams readable, every depth PNG
-16-bit grey, the same frame count (and frame rate, for two videos) and one image size, the
-one the intrinsics are for.
+16-bit grey and within ``max_camera_pixels`` (read from its header), the same frame count
+(and frame rate, for two videos) and one image size, the one the intrinsics are for.
 """
 
 from __future__ import annotations
@@ -32,7 +32,15 @@ from numpy.typing import NDArray
 
 from demobridge_env.yaml_safe import parse_yaml, read_text
 from perception.errors import CalibrationError, RecordingError
-from perception.recording import VIDEO_EXTENSIONS, View, image_paths, open_view
+from perception.recording import (
+    VIDEO_EXTENSIONS,
+    View,
+    check_pixels,
+    check_regular_file,
+    decode_image,
+    image_paths,
+    open_view,
+)
 
 INTRINSICS_KEYS = ("fx", "fy", "cx", "cy", "width", "height")
 OPTIONAL_KEYS = ("depth_scale_m", "D")
@@ -126,8 +134,12 @@ def load_intrinsics(path: str | Path) -> Intrinsics:
 
 def _png_header(path: Path) -> tuple[int, int, int, int]:
     """Width, height, bit depth and colour type from a PNG's IHDR (no decoding)."""
-    with path.open("rb") as f:
-        head = f.read(26)
+    check_regular_file(path)
+    try:
+        with path.open("rb") as f:
+            head = f.read(26)
+    except OSError as exc:
+        raise RecordingError(f"{path}: cannot be read ({exc.strerror})") from None
     if len(head) < 26 or head[:8] != _PNG_SIGNATURE or head[12:16] != b"IHDR":
         raise RecordingError(f"{path}: not a PNG image; depth must be {DEPTH_FORMS}")
     width, height = struct.unpack(">II", head[16:24])
@@ -176,10 +188,7 @@ def _checked_depth(frame: NDArray[Any], size: tuple[int, int], what: str) -> NDA
 
 
 def _read_depth_png(path: Path, size: tuple[int, int]) -> NDArray[np.uint16]:
-    frame = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if frame is None:
-        raise RecordingError(f"{path}: not a readable depth image")
-    return _checked_depth(frame, size, str(path))
+    return _checked_depth(decode_image(path, cv2.IMREAD_UNCHANGED), size, str(path))
 
 
 @contextmanager
@@ -238,6 +247,7 @@ def open_depth(spec: str) -> DepthView:
     w0, h0, *_ = _png_header(paths[0])
     for p in paths:
         w, h, bits, colour = _png_header(p)
+        check_pixels(p, w, h)  # a decompression bomb is refused before it is decoded
         if bits != 16 or colour != 0:
             kind = f"{bits}-bit {'grey' if colour == 0 else 'colour'}"
             raise RecordingError(f"{p}: {kind} PNG, not 16-bit grey; depth must be {DEPTH_FORMS}")
