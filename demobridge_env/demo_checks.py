@@ -54,6 +54,8 @@ _FRAME_SHAPES: dict[str, tuple[int, ...]] = {
     "t": (), "hand_valid": (), "hand_keypoints": (NUM_HAND_KEYPOINTS, 3), "wrist_pose": (7,),
     "object_pose/": (7,), "object_valid/": (),
 }  # fmt: skip
+_UNKNOWN_ARRAY = "unknown array; valid arrays: " + ", ".join(
+    ("header", *_TRACK_KEYS, "object_pose/<name>", "object_valid/<name>"))  # fmt: skip
 _MAX_LISTED_FRAMES = 5
 
 
@@ -215,29 +217,19 @@ def object_names_in(arrays: Mapping[str, NDArray[Any]]) -> tuple[str, ...]:
     return tuple(dict.fromkeys(names))
 
 
-def _unknown_array() -> str:
-    valid = ", ".join(("header", *_TRACK_KEYS, "object_pose/<name>", "object_valid/<name>"))
-    return f"unknown array; valid arrays: {valid}"
-
-
 def member_problem(key: str, shape: tuple[int, ...], dtype: np.dtype[Any]) -> str | None:
     """Before a demo array is read: why it is not read, if its name, declared shape or dtype
     is not a demo array's (so a 4 GB array under a wrong name or shape is never inflated)."""
-    if key == "header":
-        return None
     kind = key.split("/", 1)[0] + "/" if key.startswith(_OBJECT_PREFIXES) else key
-    frame = _FRAME_SHAPES.get(kind)
+    frame, mask = _FRAME_SHAPES.get(kind), kind in ("hand_valid", "object_valid/")
+    if key == "header" or (frame is not None and shape[1:] == frame and len(shape) == 1 + len(frame)
+                           and (dtype.kind == "b") == mask):  # fmt: skip
+        return None
     if frame is None:
-        return _unknown_array() + " (not read)"
-    mask = kind in ("hand_valid", "object_valid/")
-    what = "bool" if mask else "real numbers"
-    if len(shape) != 1 + len(frame) or shape[1:] != frame or (dtype.kind == "b") != mask:
-        expected = "(T, " + ", ".join(str(n) for n in frame) + ")" if frame else "(T,)"
-        return (
-            f"expected shape {expected} of {what}, the file declares shape {shape} of dtype "
-            f"{dtype} (not read)"
-        )
-    return None
+        return _UNKNOWN_ARRAY + " (not read)"
+    expected = "(T, " + ", ".join(str(n) for n in frame) + ")" if frame else "(T,)"
+    what, declared = "bool" if mask else "real numbers", f"shape {shape} of dtype {dtype}"
+    return f"expected shape {expected} of {what}, the file declares {declared} (not read)"
 
 
 def check_array_names(
@@ -255,7 +247,7 @@ def check_array_names(
                 key, f"object {short_repr(name)} is not listed in header.objects (listed: {listed})"
             )
         else:
-            p.add(key, _unknown_array())
+            p.add(key, _UNKNOWN_ARRAY)
 
 
 def check_fps(p: Problems, key: str, fps: Any) -> float | None:
