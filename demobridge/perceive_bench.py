@@ -1,7 +1,8 @@
 """The end-to-end perception benchmark on rendered recordings with a hand in the way.
 
 ``python -m demobridge.perceive_bench [--data ../shared/data] [--work DIR] [--motions ...]
-[--seed S] [--cup-mesh blue_cup|yellow_cup] [--hands synthetic|mediapipe] [--no-hand]`` renders
+[--seed S] [--cup-mesh blue_cup|yellow_cup] [--hands synthetic|mediapipe]
+[--hand-look real|capsule|none]`` renders
 each motion (``demobridge.recording``: lift and place, a pour past 90 degrees, a release and
 regrasp; kept in ``DIR/<motion>-s<seed>/recording`` and re-used when present), runs
 ``perceive`` on it, then ``retarget --scene --demo --place-robot auto``, and prints JSON per
@@ -97,7 +98,7 @@ def _retarget(perc: Path, run_dir: Path) -> dict[str, Any]:
     return summary
 
 
-def load_truth(rec: Path, data: Path, motion: str, seed: int, cup_mesh: str, hand: bool) -> Any:
+def load_truth(rec: Path, data: Path, motion: str, seed: int, cup_mesh: str, hand: str) -> Any:
     from demobridge.recording import render_recording
     from demobridge.recording.render import read_truth
 
@@ -145,17 +146,18 @@ def run_motion(
     seed: int = 0,
     cup_mesh: str = "blue_cup",
     hands: str = "synthetic",
-    hand: bool = True,
+    hand: str = "real",
     retarget: bool = True,
     extra: list[str] | None = None,
 ) -> dict[str, Any]:
-    """Render (or re-use), perceive, score and retarget one motion."""
-    base = work / f"{motion}-s{seed}-{cup_mesh}{'' if hand else '-nohand'}"
+    """Render (or re-use), perceive, score and retarget one motion; ``hand`` is the hand's
+    look (``real``, ``capsule`` or ``none``: ``demobridge.recording.render_recording``)."""
+    base = work / f"{motion}-s{seed}-{cup_mesh}{'' if hand == 'real' else '-' + hand}"
     rec, perc = base / "recording", base / f"perceived-{hands}"
     truth = load_truth(rec, data, motion, seed, cup_mesh, hand)
     qa, perceive_s = _perceive(rec, perc, truth, hands, extra or [])
     result = score(rec, perc, truth, qa)
-    result.update(motion=motion, seed=seed, cup_mesh=cup_mesh, hands_backend=hands)
+    result.update(motion=motion, seed=seed, cup_mesh=cup_mesh, hands_backend=hands, hand_look=hand)
     result["perceive_wall_s"] = round(perceive_s, 1)
     result["perceive_per_duration"] = round(perceive_s * truth.fps / qa["frames"], 2)
     if retarget:
@@ -198,6 +200,7 @@ def _events(truth: list[tuple[str, int, int]], found: list[dict[str, Any]]) -> l
 
 def main(argv: list[str] | None = None) -> int:
     from demobridge.recording import MOTIONS
+    from demobridge.recording.render import HAND_LOOKS
 
     parser = argparse.ArgumentParser(prog="python -m demobridge.perceive_bench")
     parser.add_argument("--data", default="../shared/data")
@@ -206,12 +209,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--cup-mesh", default="blue_cup", choices=["blue_cup", "yellow_cup"])
     parser.add_argument("--hands", default="synthetic", choices=["synthetic", "mediapipe"])
-    parser.add_argument("--no-hand", action="store_true", help="render without the hand")
+    parser.add_argument(
+        "--hand-look", default="real", choices=list(HAND_LOOKS),
+        help="the hand in the recording: a filmed hand warped onto the keypoints (real), the "
+        "rendered capsule hand (capsule), or none",
+    )  # fmt: skip
     parser.add_argument("--no-retarget", action="store_true")
     args = parser.parse_args(argv)
     results = []
     for motion in args.motions:
-        hand, retarget = not args.no_hand, not args.no_retarget
+        hand, retarget = args.hand_look, not args.no_retarget
         results.append(
             run_motion(
                 Path(args.data),

@@ -47,7 +47,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         data = write_meshes(Path(tmp) / "data")
         rec = Path(tmp) / "recording"
-        truth = render_recording(rec, data, MOTION, SEED, cup_mesh="cup", fps=FPS)
+        truth = render_recording(rec, data, MOTION, SEED, cup_mesh="cup", hand="capsule", fps=FPS)
         shutil.rmtree(OUT, ignore_errors=True)
         OUT.mkdir(parents=True)
         for view in ("left", "right"):

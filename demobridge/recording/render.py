@@ -38,6 +38,8 @@ from demobridge_env.pose import Pose
 from perception.calibration import StereoCalibration, save_calibration
 
 MOTIONS = {"lift_place": "hand_rests", "pour": "tilt130", "regrasp": "regrasp"}
+HAND_LOOKS = ("real", "capsule", "none")
+HAND_VIDEO = "hands/human_hand_video.mp4"
 PIXEL_NOISE_PX = 1.0
 MIN_INSIDE = 11  # keypoints in the image for a detector to report the hand
 SENSOR_NOISE = 2.0  # grey levels, per pixel and channel
@@ -92,17 +94,23 @@ def render_recording(
     motion: str = "lift_place",
     seed: int = 0,
     cup_mesh: str = "blue_cup",
-    hand: bool = True,
+    hand: str | bool = "real",
     progress: Callable[[int, int], None] | None = None,
     frames: range | None = None,
     fps: float | None = None,
 ) -> Truth:
     """Render ``motion`` (one of ``MOTIONS``) for ``seed`` into ``out`` from the YCB meshes
-    under ``data/meshes`` (``cup_mesh`` picks the cup's scan); ``hand=False`` leaves the
-    hand out (the earlier, unoccluded recording); ``frames`` renders only those (a preview);
-    ``fps`` renders the same motion at another frame rate."""
+    under ``data/meshes`` (``cup_mesh`` picks the cup's scan). ``hand`` is how the hand
+    looks: ``real`` (a filmed hand from ``data/hands``, warped onto the keypoints:
+    ``real_hand``; its landmarks come from MediaPipe in the hands venv, cached beside
+    ``out``), ``capsule`` (the rendered ``hand_body``) or ``none`` (the earlier, unoccluded
+    recording; ``True``/``False`` mean capsule/none). ``frames`` renders only those (a
+    preview); ``fps`` renders the same motion at another frame rate."""
     if motion not in MOTIONS:
         raise ValueError(f"unknown motion {motion!r}; valid motions: {', '.join(MOTIONS)}")
+    look = {True: "capsule", False: "none"}.get(hand, hand) if isinstance(hand, bool) else hand
+    if look not in HAND_LOOKS:
+        raise ValueError(f"unknown hand look {hand!r}; valid: {', '.join(HAND_LOOKS)}")
     os.environ.setdefault("MUJOCO_GL", "egl")
     import mujoco
 
@@ -119,9 +127,10 @@ def render_recording(
     textures = paths.textures(assets, seed)
     skin_texture(assets / "skin.png", seed)
     hand_kp = np.asarray(demo.hand_keypoints, np.float64)
-    body = HandBody.build(hand_kp[demo.hand_valid], assets) if hand else None
+    body = HandBody.build(hand_kp[demo.hand_valid], assets) if look == "capsule" else None
     eye, target = paths.camera_eye_target()
     R_cam = scene_xml.look_at_cv(eye, target)
+    real = _real_hand(data, out, eye, R_cam) if look == "real" else None
     parts = scene_xml.SceneParts(assets, paths.visual, textures, eye, R_cam, body)
     model = mujoco.MjModel.from_xml_string(scene_xml.mjcf(parts))
     mdata = mujoco.MjData(model)
@@ -159,23 +168,38 @@ def render_recording(
         model.light_diffuse[key_id], model.light_diffuse[fill_id] = key * key0, fill * fill0
         model.light_pos[key_id] = pos0 + offset
         acc = {v: np.zeros((HEIGHT, WIDTH, 3)) for v in ("left", "right")}
+        drawn = real is not None and bool(demo.hand_valid[i])
         for s in BLUR_OFFSETS:
             pose_frame(s, i)
             for view in acc:
                 renderer.update_scene(mdata, camera=view, scene_option=shown)
-                acc[view] += renderer.render()
+                rgb = renderer.render()
+                if drawn and real is not None:  # the filmed hand, in front of what it covers
+                    scene_depth = _depth(renderer, mdata, view, shown)
+                    rgb = real.draw(view, i, rgb, scene_depth, sub_hand[s][i], key)[0]
+                acc[view] += rgb
         for view, img in acc.items():
             noisy = img / len(BLUR_OFFSETS) + rng.normal(0.0, SENSOR_NOISE, img.shape)
             rgb = np.clip(np.round(noisy), 0, 255).astype(np.uint8)
             cv2.imwrite(str(out / view / f"{i:04d}.png"), rgb[:, :, ::-1])
         pose_frame(0.0, i)
-        renderer.enable_depth_rendering()
-        renderer.update_scene(mdata, camera="left", scene_option=shown)
-        depth_mm = np.clip(np.round(renderer.render() * 1000.0), 0, 65535).astype(np.uint16)
+        depth_m = _depth(renderer, mdata, "left", shown)
+        covered = None
+        if drawn and real is not None:
+            blank = np.zeros((HEIGHT, WIDTH, 3), np.uint8)
+            _, covered, depth_m = real.draw("left", i, blank, depth_m, hand_kp[i], 1.0)
+        depth_mm = np.clip(np.round(depth_m * 1000.0), 0, 65535).astype(np.uint16)
         cv2.imwrite(str(out / "depth" / f"{i:04d}.png"), depth_mm)
-        renderer.disable_depth_rendering()
         near = [n for n in geom_of if _hand_near(hand_kp[i], paths.poses[n][i], demo.hand_valid[i])]
-        if body is not None and near:  # the share of each silhouette the hand covers
+        if covered is not None and near:  # the filmed hand's share of each silhouette
+            renderer.enable_segmentation_rendering()
+            renderer.update_scene(mdata, camera="left", scene_option=hidden)
+            whole = renderer.render()[:, :, 0]
+            renderer.disable_segmentation_rendering()
+            for name in near:
+                mine = whole == geom_of[name]
+                cover[name][i] = (mine & covered).sum() / mine.sum() if mine.any() else 0.0
+        elif body is not None and near:  # the share of each silhouette the hand covers
             renderer.enable_segmentation_rendering()
             renderer.update_scene(mdata, camera="left", scene_option=shown)
             seen = renderer.render()[:, :, 0]
@@ -191,6 +215,31 @@ def render_recording(
     return _write_truth(out, case, paths, eye, R_cam, hand_kp, demo.hand_valid, cover, seed)
 
 
+def _depth(renderer: Any, mdata: Any, view: str, option: Any) -> NDArray[np.float32]:
+    """The view's depth map in metres (as posed now)."""
+    renderer.enable_depth_rendering()
+    renderer.update_scene(mdata, camera=view, scene_option=option)
+    depth = np.asarray(renderer.render(), np.float32)
+    renderer.disable_depth_rendering()
+    return depth
+
+
+def _real_hand(data: Path, out: Path, eye: NDArray, R_cam: NDArray) -> Any:
+    from demobridge.recording.real_hand import RealHand, load_atlas
+
+    video = data / HAND_VIDEO
+    if not video.is_file():
+        raise FileNotFoundError(f"the real hand look needs the hand video {video}")
+    atlas = load_atlas(video, cache=out.parent / "hand_atlas_landmarks.npz")
+    T_world_cam = Pose.from_matrix(np.block([[R_cam, eye[:, None]], [np.zeros((1, 3)), 1.0]]))
+    return RealHand(atlas, _intrinsics(), T_world_cam.inverse(), BASELINE_M)
+
+
+def _intrinsics() -> NDArray[np.float64]:
+    fy = (HEIGHT / 2) / np.tan(np.radians(FOVY_DEG / 2))
+    return np.array([[fy, 0.0, WIDTH / 2], [0.0, fy, HEIGHT / 2], [0.0, 0.0, 1.0]])
+
+
 def _write_truth(
     out: Path,
     case,
@@ -202,8 +251,8 @@ def _write_truth(
     cover: dict[str, NDArray[np.float64]],
     seed: int,
 ) -> Truth:
-    fy = (HEIGHT / 2) / np.tan(np.radians(FOVY_DEG / 2))
-    K = np.array([[fy, 0.0, WIDTH / 2], [0.0, fy, HEIGHT / 2], [0.0, 0.0, 1.0]])
+    K = _intrinsics()
+    fy = float(K[1, 1])
     calib = StereoCalibration(
         K,
         np.zeros(5),
