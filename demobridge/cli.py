@@ -42,6 +42,9 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 def _cmd_retarget(args: argparse.Namespace) -> int:
     if (args.task is None) == (args.scene is None):
         raise DemoBridgeError("give exactly one of --task NAME or --scene SCENE.yaml")
+    from demobridge.store_cli import open_store, record_retarget
+
+    store = open_store(args.store, required=False)  # a store it cannot use: refused before work
     if args.scene is not None:
         from demobridge.scene_run import run_retarget_scene
 
@@ -57,9 +60,6 @@ def _cmd_retarget(args: argparse.Namespace) -> int:
             args.task, Path(args.demo), Path(args.out), seed=args.seed,
             video=not args.no_video, timeout_s=args.timeout,
         )  # fmt: skip
-    from demobridge.store_cli import open_store, record_retarget
-
-    store = open_store(args.store, required=False)
     run_id = None
     if store is not None:
         from demobridge.engine.jobs import default_config

@@ -220,3 +220,17 @@ def test_a_version_1_store_is_migrated_and_its_old_runs_checked_without_hashes(
     with Store.open(root) as store:
         assert store.conn.execute("PRAGMA user_version").fetchone()[0] == SCHEMA_VERSION
         assert manifest.recorded_files(store.conn, ids[0]) == {}
+
+
+def test_retarget_refuses_a_damaged_store_above_the_cwd_before_any_work(
+    tmp_path: Path, monkeypatch, capsys
+) -> None:
+    (tmp_path / STORE_FILE).write_bytes(b"")  # a store nobody made, where find_store looks
+    work = tmp_path / "deep" / "inside"
+    work.mkdir(parents=True)
+    monkeypatch.chdir(work)
+    demo = Path(__file__).resolve().parents[2] / "assets/demos/mug_on_plate_synthetic_seed0.npz"
+    code = main(["retarget", "--task", "mug_on_plate", "--demo", str(demo), "--out", "run",
+                 "--no-video"])  # fmt: skip
+    assert code == 2 and "file is empty" in capsys.readouterr().err
+    assert not (work / "run").exists()  # refused before the retarget, not after it
