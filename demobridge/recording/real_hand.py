@@ -52,9 +52,7 @@ def cut_out(image: NDArray[np.uint8], uv: NDArray[np.float64]) -> AtlasHand | No
     palm = _palm_length(uv)
     if palm < 20:
         return None
-    wrist_dir = (uv[0] - uv[9]) / palm
-    forearm_end = uv[0] + FOREARM_PALMS * palm * wrist_dir
-    pts = np.vstack([uv, forearm_end[None]])
+    pts = np.vstack([uv, _forearm(uv)])
     lo = np.floor(pts.min(axis=0) - CROP_MARGIN * palm * 0.5).astype(int)
     hi = np.ceil(pts.max(axis=0) + CROP_MARGIN * palm * 0.5).astype(int)
     h, w = image.shape[:2]
@@ -64,22 +62,40 @@ def cut_out(image: NDArray[np.uint8], uv: NDArray[np.float64]) -> AtlasHand | No
     lo, hi = np.maximum(lo, 0), np.minimum(hi, [w, h])
     crop = image[lo[1] : hi[1], lo[0] : hi[0]].copy()
     local = uv - lo
-    region: Any = np.zeros(crop.shape[:2], np.uint8)
-    width = max(int(0.32 * palm), 3)
-    for a, b in BONES:
-        cv2.line(region, tuple(np.round(local[a]).astype(int)),
-                 tuple(np.round(local[b]).astype(int)), 1, width)  # fmt: skip
-    cv2.fillConvexPoly(region, cv2.convexHull(np.round(local[list(PALM)]).astype(np.int32)), 1)
-    elbow = tuple(np.round(forearm_end - lo).astype(int))
-    cv2.line(region, tuple(np.round(local[0]).astype(int)), elbow, 1, max(int(0.75 * palm), 3))
-    region = cv2.dilate(region, np.ones((7, 7), np.uint8))
+    region = hand_region(local, crop.shape[:2])
     hsv = cv2.cvtColor(crop, cv2.COLOR_RGB2HSV)
     skin = (hsv[..., 1] > SKIN_MIN_SATURATION) & (hsv[..., 2] > 40)
-    mask: Any = (region.astype(bool) & skin).astype(np.uint8)
+    mask: Any = (region & skin).astype(np.uint8)
     mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
     mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, np.ones((5, 5), np.uint8))
     alpha = np.asarray(cv2.GaussianBlur(mask.astype(np.float32), (5, 5), 1.2), np.float32)
     return AtlasHand(crop, alpha, local)
+
+
+def _forearm(uv: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Two points along the forearm (one and two palm lengths past the wrist, on the line
+    from the middle knuckle through the wrist): the warp's control points beyond the hand."""
+    palm = _palm_length(uv)
+    back = (uv[0] - uv[9]) / max(palm, 1.0)
+    return np.asarray(uv[0] + np.outer([1.0, FOREARM_PALMS], back) * palm)
+
+
+def hand_region(uv: NDArray[np.float64], shape: tuple[int, ...]) -> NDArray[np.bool_]:
+    """Where a hand with landmarks ``uv`` can be in an image of ``shape``: a band along each
+    bone, the palm and the forearm, a little dilated."""
+    palm = _palm_length(uv)
+    region: Any = np.zeros(shape[:2], np.uint8)
+    pts = np.round(uv).astype(np.int32)
+    width = max(int(0.32 * palm), 3)
+    for a, b in BONES:
+        cv2.line(
+            region, (int(pts[a][0]), int(pts[a][1])), (int(pts[b][0]), int(pts[b][1])), 1, width
+        )
+    cv2.fillConvexPoly(region, cv2.convexHull(pts[list(PALM)]), 1)
+    elbow = np.round(_forearm(uv)[-1]).astype(int)
+    cv2.line(region, (int(pts[0][0]), int(pts[0][1])), (int(elbow[0]), int(elbow[1])), 1,
+             max(int(0.75 * palm), 3))  # fmt: skip
+    return np.asarray(cv2.dilate(region, np.ones((7, 7), np.uint8)), bool)
 
 
 def build_atlas(
@@ -176,8 +192,7 @@ def composite(
     the hand covers, and the depth map with the hand in it."""
     H, W = image.shape[:2]
     palm = _palm_length(uv)
-    wrist_dir = (uv[0] - uv[9]) / max(palm, 1.0)
-    reach = np.vstack([uv, uv[0] + FOREARM_PALMS * palm * wrist_dir])
+    reach = np.vstack([uv, _forearm(uv)])
     lo = np.clip(np.floor(reach.min(axis=0) - 0.6 * palm), 0, [W, H]).astype(int)
     hi = np.clip(np.ceil(reach.max(axis=0) + 0.6 * palm), 0, [W, H]).astype(int)
     out, depth = image.copy(), scene_depth_m.copy()
@@ -186,7 +201,8 @@ def composite(
         return out, covered, depth
     ys, xs = np.mgrid[lo[1] : hi[1], lo[0] : hi[0]]
     grid = np.column_stack([xs.ravel(), ys.ravel()]).astype(np.float64)
-    src = tps(uv, hand.landmarks)(grid)  # backward: each target pixel's place in the crop
+    control = np.vstack([uv, _forearm(uv)])  # the forearm follows the wrist, not the spline
+    src = tps(control, np.vstack([hand.landmarks, _forearm(hand.landmarks)]))(grid)
     map_x = src[:, 0].reshape(xs.shape).astype(np.float32)
     map_y = src[:, 1].reshape(xs.shape).astype(np.float32)
     rgb = cv2.remap(hand.image, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
@@ -195,7 +211,7 @@ def composite(
     w = 1.0 / np.maximum(d2, 1.0) ** 1.5
     z = ((w * z_m[None]).sum(1) / w.sum(1)).reshape(xs.shape).astype(np.float32)
     window = (slice(lo[1], hi[1]), slice(lo[0], hi[0]))
-    front = z < scene_depth_m[window]
+    front = (z < scene_depth_m[window]) & hand_region(uv - lo, xs.shape)  # no smears past it
     a = (alpha * front)[..., None]
     base = out[window].astype(np.float32)
     out[window] = np.clip(a * rgb.astype(np.float32) * gain + (1 - a) * base, 0, 255).astype(
