@@ -15,11 +15,10 @@ import sys
 import time
 from pathlib import Path
 
-import psutil
 import pytest
 
 from demobridge.store import Store
-from export.provenance import load_provenance
+from engine.kill_support import check_exactly_once, ray_workers
 
 TRIALS = int(os.environ.get("DEMOBRIDGE_KILL_TRIALS", "1"))
 DEADLINE_S = 600.0  # one batch, start to finish; a hang fails the test instead of CI
@@ -44,19 +43,8 @@ def _finish(project: Path, demos: int, workers: int = 1) -> None:
 
 def _check_exactly_once(project: Path, demos: int) -> None:
     with Store.open(project) as store:
-        runs = store.runs()
-        assert len(runs) == demos
-        validated = {r.id for r in runs if r.status == "validated"}
-        episodes = store.episodes()
-        assert {int(e["run_id"]) for e in episodes} == validated  # none lost
-        records = load_provenance(project / "ds")
-        assert len(records) == len(validated)  # none twice
-        assert len({r["fingerprint"] for r in records}) == len(records)
-        assert sorted(int(r["episode_index"]) for r in records) == list(range(len(records)))
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset
-
-    dataset = LeRobotDataset("demobridge/mug_on_plate", root=project / "ds")
-    assert dataset.num_episodes == len(validated)
+        assert len(store.runs()) == demos
+    check_exactly_once(project, project / "ds")
 
 
 @pytest.mark.slow
@@ -77,15 +65,6 @@ def test_killing_the_driver_at_random_moments(tmp_path: Path) -> None:
     _check_exactly_once(project, demos)
 
 
-def _ray_workers() -> list[psutil.Process]:
-    found = []
-    for proc in psutil.process_iter(["cmdline"]):
-        cmdline = " ".join(proc.info["cmdline"] or [])
-        if cmdline.startswith("ray::Worker"):
-            found.append(proc)
-    return found
-
-
 @pytest.mark.slow
 @pytest.mark.xdist_group("ray")
 def test_killing_a_ray_worker_at_random_moments(tmp_path: Path) -> None:
@@ -98,10 +77,10 @@ def test_killing_a_ray_worker_at_random_moments(tmp_path: Path) -> None:
         proc = subprocess.Popen(_command(project, demos, 2), stdout=subprocess.DEVNULL,
                                 stderr=subprocess.PIPE, text=True)  # fmt: skip
         deadline = time.monotonic() + 120
-        while not _ray_workers() and time.monotonic() < deadline and proc.poll() is None:
+        while not ray_workers() and time.monotonic() < deadline and proc.poll() is None:
             time.sleep(0.2)
         time.sleep(rng.uniform(1.0, 8.0))
-        workers = _ray_workers()
+        workers = ray_workers()
         if workers:
             rng.choice(workers).kill()
             killed += 1

@@ -27,11 +27,10 @@ import sys
 import time
 from pathlib import Path
 
-import psutil
 import pytest
 
 from demobridge.store import Store, leases
-from export.provenance import load_provenance
+from engine.kill_support import check_exactly_once, ray_workers
 
 TRIALS = int(os.environ.get("DEMOBRIDGE_KILL_TRIALS", "2"))
 LEASE_S = 15.0  # short, so a killed driver's runs come free within the test
@@ -49,14 +48,6 @@ def _command(project: Path, demos: int, workers: int) -> list[str]:
 def _start(project: Path, demos: int, workers: int) -> subprocess.Popen[str]:
     return subprocess.Popen(_command(project, demos, workers), stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE, text=True)  # fmt: skip
-
-
-def _ray_workers() -> list[psutil.Process]:
-    found = []
-    for proc in psutil.process_iter(["cmdline"]):
-        if " ".join(proc.info["cmdline"] or []).startswith("ray::Worker"):
-            found.append(proc)
-    return found
 
 
 def _finish(project: Path, demos: int) -> None:
@@ -78,10 +69,10 @@ def _trial(project: Path, rng: random.Random, demos: int, kill_worker: bool) -> 
     b = _start(project, demos + 1, 1)
     if kill_worker:
         deadline = time.monotonic() + 120
-        while not _ray_workers() and time.monotonic() < deadline and a.poll() is None:
+        while not ray_workers() and time.monotonic() < deadline and a.poll() is None:
             time.sleep(0.2)
         time.sleep(rng.uniform(1.0, 8.0))
-        workers = _ray_workers()
+        workers = ray_workers()
         if workers:
             rng.choice(workers).kill()
         survivors = [a, b]
@@ -111,20 +102,12 @@ def _check_no_overlap(store: Store) -> None:
 
 def _check_exactly_once(project: Path) -> None:
     with Store.open(project) as store:
-        runs = store.runs()
-        unfinished = [(r.id, r.status) for r in runs if r.status not in ("validated", "failed")]
+        unfinished = [
+            (r.id, r.status) for r in store.runs() if r.status not in ("validated", "failed")
+        ]
         assert not unfinished  # none lost
-        validated = {r.id for r in runs if r.status == "validated"}
-        assert {int(e["run_id"]) for e in store.episodes()} == validated
-        records = load_provenance(project / "ds")
-        assert len(records) == len(validated)  # none twice
-        assert len({r["fingerprint"] for r in records}) == len(records)
-        assert sorted(int(r["episode_index"]) for r in records) == list(range(len(records)))
         assert leases.live(store.conn) == []
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset
-
-    dataset = LeRobotDataset("demobridge/mug_on_plate", root=project / "ds")
-    assert dataset.num_episodes == len(validated)
+    check_exactly_once(project, project / "ds")
 
 
 @pytest.mark.slow
