@@ -31,6 +31,7 @@ from perception.hands.interface import BONES
 PALM = (0, 1, 5, 9, 13, 17)
 CROP_MARGIN = 0.9  # the crop around the landmarks, in palm lengths (room for the forearm)
 FOREARM_PALMS = 2.2  # the forearm kept, in palm lengths from the wrist
+STEP = 4  # px between the points where the warp is evaluated
 SKIN_MIN_SATURATION = 38  # HSV saturation (0-255) above which a pixel is skin, not the wall
 
 
@@ -199,19 +200,23 @@ def composite(
     covered = np.zeros((H, W), bool)
     if (hi - lo).min() < 2:
         return out, covered, depth
-    ys, xs = np.mgrid[lo[1] : hi[1], lo[0] : hi[0]]
+    size = (int(hi[0] - lo[0]), int(hi[1] - lo[1]))  # (width, height)
+    # The spline and the depth are smooth: evaluated on a grid every STEP px, then resized.
+    ys, xs = np.mgrid[lo[1] : hi[1] + STEP : STEP, lo[0] : hi[0] + STEP : STEP]
     grid = np.column_stack([xs.ravel(), ys.ravel()]).astype(np.float64)
     control = np.vstack([uv, _forearm(uv)])  # the forearm follows the wrist, not the spline
     src = tps(control, np.vstack([hand.landmarks, _forearm(hand.landmarks)]))(grid)
-    map_x = src[:, 0].reshape(xs.shape).astype(np.float32)
-    map_y = src[:, 1].reshape(xs.shape).astype(np.float32)
-    rgb = cv2.remap(hand.image, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
-    alpha = cv2.remap(hand.alpha, map_x, map_y, cv2.INTER_LINEAR, borderValue=0.0)
     d2 = ((grid[:, None] - uv[None]) ** 2).sum(-1)  # inverse-distance depth from the keypoints
     w = 1.0 / np.maximum(d2, 1.0) ** 1.5
-    z = ((w * z_m[None]).sum(1) / w.sum(1)).reshape(xs.shape).astype(np.float32)
+    coarse = np.dstack([src.reshape(*xs.shape, 2), ((w * z_m[None]).sum(1) / w.sum(1))
+                        .reshape(xs.shape)]).astype(np.float32)  # fmt: skip
+    fy, fx = np.mgrid[0 : size[1], 0 : size[0]].astype(np.float32) / STEP  # exact, unlike resize
+    fine = cv2.remap(coarse, fx, fy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    map_x, map_y, z = (np.ascontiguousarray(fine[..., k]) for k in range(3))
+    rgb = cv2.remap(hand.image, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
+    alpha = cv2.remap(hand.alpha, map_x, map_y, cv2.INTER_LINEAR, borderValue=0.0)
     window = (slice(lo[1], hi[1]), slice(lo[0], hi[0]))
-    front = (z < scene_depth_m[window]) & hand_region(uv - lo, xs.shape)  # no smears past it
+    front = (z < scene_depth_m[window]) & hand_region(uv - lo, z.shape)  # no smears past it
     a = (alpha * front)[..., None]
     base = out[window].astype(np.float32)
     out[window] = np.clip(a * rgb.astype(np.float32) * gain + (1 - a) * base, 0, 255).astype(

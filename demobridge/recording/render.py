@@ -169,25 +169,28 @@ def render_recording(
         model.light_pos[key_id] = pos0 + offset
         acc = {v: np.zeros((HEIGHT, WIDTH, 3)) for v in ("left", "right")}
         drawn = real is not None and bool(demo.hand_valid[i])
+        scene_depth: dict[str, NDArray[np.float32]] = {}
+        if drawn:  # the scene's depth mid-exposure, for drawing the filmed hand
+            pose_frame(0.0, i)
+            scene_depth = {v: _depth(renderer, mdata, v, shown) for v in acc}
+        covered, depth_m = None, scene_depth.get("left")
         for s in BLUR_OFFSETS:
             pose_frame(s, i)
             for view in acc:
                 renderer.update_scene(mdata, camera=view, scene_option=shown)
                 rgb = renderer.render()
                 if drawn and real is not None:  # the filmed hand, in front of what it covers
-                    scene_depth = _depth(renderer, mdata, view, shown)
-                    rgb = real.draw(view, i, rgb, scene_depth, sub_hand[s][i], key)[0]
+                    rgb, cov, dep = real.draw(view, i, rgb, scene_depth[view], sub_hand[s][i], key)
+                    if s == 0.0 and view == "left":
+                        covered, depth_m = cov, dep
                 acc[view] += rgb
         for view, img in acc.items():
             noisy = img / len(BLUR_OFFSETS) + rng.normal(0.0, SENSOR_NOISE, img.shape)
             rgb = np.clip(np.round(noisy), 0, 255).astype(np.uint8)
             cv2.imwrite(str(out / view / f"{i:04d}.png"), rgb[:, :, ::-1])
         pose_frame(0.0, i)
-        depth_m = _depth(renderer, mdata, "left", shown)
-        covered = None
-        if drawn and real is not None:
-            blank = np.zeros((HEIGHT, WIDTH, 3), np.uint8)
-            _, covered, depth_m = real.draw("left", i, blank, depth_m, hand_kp[i], 1.0)
+        if depth_m is None:
+            depth_m = _depth(renderer, mdata, "left", shown)
         depth_mm = np.clip(np.round(depth_m * 1000.0), 0, 65535).astype(np.uint16)
         cv2.imwrite(str(out / "depth" / f"{i:04d}.png"), depth_mm)
         near = [n for n in geom_of if _hand_near(hand_kp[i], paths.poses[n][i], demo.hand_valid[i])]
