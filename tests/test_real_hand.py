@@ -99,3 +99,14 @@ def test_the_hand_is_drawn_only_where_it_is_nearer_than_the_scene(
         assert 0.3 < covered.sum() / (0.8**2 * hand.alpha.sum()) < 1.5
     else:  # behind the scene: not a pixel changes
         assert not covered.any() and not out.any()
+
+
+def test_keypoints_at_or_behind_the_camera_draw_nothing() -> None:
+    uv = _landmarks()
+    hand = cut_out(_filmed_frame(uv), uv)
+    assert hand is not None
+    image, depth = np.zeros((480, 640, 3), np.uint8), np.ones((480, 640), np.float32)
+    huge = _landmarks((320.0, 240.0), 400.0)  # a hand projected from 1 mm away
+    for target, z in ((uv, np.full(21, -0.3)), (huge, np.full(21, 0.5))):
+        out, covered, with_hand = composite(image, depth, hand, target, z)
+        assert not covered.any() and not out.any() and np.all(with_hand == 1.0)

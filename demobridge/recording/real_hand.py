@@ -31,6 +31,7 @@ from perception.hands.interface import BONES
 PALM = (0, 1, 5, 9, 13, 17)
 CROP_MARGIN = 0.9  # the crop around the landmarks, in palm lengths (room for the forearm)
 FOREARM_PALMS = 2.2  # the forearm kept, in palm lengths from the wrist
+MIN_DEPTH_M = 0.05  # keypoints nearer the camera than this (or behind it): no hand drawn
 STEP = 4  # px between the points where the warp is evaluated
 SKIN_MIN_SATURATION = 38  # HSV saturation (0-255) above which a pixel is skin, not the wall
 
@@ -193,6 +194,8 @@ def composite(
     the hand covers, and the depth map with the hand in it."""
     H, W = image.shape[:2]
     palm = _palm_length(uv)
+    if not (np.isfinite(uv).all() and z_m.min() > MIN_DEPTH_M and 2.0 < palm < max(H, W)):
+        return image.copy(), np.zeros((H, W), bool), scene_depth_m.copy()  # not drawable
     reach = np.vstack([uv, _forearm(uv)])
     lo = np.clip(np.floor(reach.min(axis=0) - 0.6 * palm), 0, [W, H]).astype(int)
     hi = np.clip(np.ceil(reach.max(axis=0) + 0.6 * palm), 0, [W, H]).astype(int)

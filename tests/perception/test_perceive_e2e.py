@@ -21,7 +21,7 @@ def test_a_hand_covered_lift_and_place_perceives_and_retargets(hand_recording: P
 
     from demobridge.perceive_bench import run_motion
 
-    result = run_motion(SHARED_DATA, hand_recording, MOTION, seed=SEED)
+    result = run_motion(SHARED_DATA, hand_recording, MOTION, seed=SEED, hand="capsule")
     assert result["table_height_error_mm"] < 5.0
     mug = result["objects"]["mug"]
     assert mug["frames_near_hand"] > 60 and mug["hand_cover_median"] > 0.3, mug
