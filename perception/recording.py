@@ -139,8 +139,8 @@ def image_size(path: Path) -> tuple[int, int]:
                 return _tiff_size(f, head, path)
     except OSError as exc:
         raise RecordingError(f"{path}: cannot be read ({exc.strerror}); {_VALID}") from None
-    except struct.error:
-        pass  # a header cut short
+    except (struct.error, ValueError, OverflowError):
+        pass  # a header cut short, or an offset past any file (a seek to 2**63 and beyond)
     raise RecordingError(f"{path}: not {IMAGE_FORMATS} (or its header is cut short)")
 
 

@@ -399,6 +399,15 @@ def test_a_text_file_named_like_an_image_is_named(tmp_path: Path) -> None:
         open_view(str(folder))
 
 
+@pytest.mark.parametrize("order", [b"II+\x00\x08\x00\x00\x00", b"MM\x00+\x00\x08\x00\x00"])
+def test_a_bigtiff_whose_first_directory_lies_past_any_file_is_named(
+    tmp_path: Path, order: bytes
+) -> None:  # found by `make fuzz`: a seek to 2**63 or more was a bare ValueError
+    folder = _view(tmp_path / "v", encoded("png"), order + b"\xff" * 8 + b"\x00" * 16)
+    with pytest.raises(RecordingError, match=r"frame_0001.png: not a PNG, JPEG, BMP or TIFF"):
+        open_view(str(folder))
+
+
 @pytest.mark.parametrize("entry", ["folder", "broken_link", "link_to_folder"])
 def test_an_entry_that_is_no_file_is_named(tmp_path: Path, entry: str) -> None:
     write_view(tmp_path / "v", [("bytes", encoded("png")), (entry, None)], ".png", [])
