@@ -8,9 +8,10 @@ thread in the driver renews every lease the batch holds six times per lease peri
 run is recorded (:func:`release`) its lease is dropped.
 
 A driver killed mid-run stops renewing, so its leases expire and another batch (or the same
-command started again) may take those runs; until then they are not touched. Every claim is
-also kept in ``attempts`` (who, when, the last heartbeat, how it ended), which is what
-``store show`` prints and what the two-batch kill test audits.
+command started again) may take those runs; until then they are not touched, unless its
+owner ran on this host and its process is gone (then it is dead, and the lease with it).
+Every claim is also kept in ``attempts`` (who, when, the last heartbeat, how it ended),
+which is what ``store show`` prints and what the two-batch kill test audits.
 
 Lease times are wall-clock (``time.time``): batches on several hosts need synchronised clocks
 (NTP), as any lease does.
@@ -79,16 +80,35 @@ class Attempt:
     outcome: str | None  # validated, failed, error, interrupted, lease expired; None: live
 
 
+def owner_gone(host: str, pid: int) -> bool:
+    """Whether a lease's owner is known to be dead: it ran on this host and its process is
+    gone (a SIGKILLed driver). An owner on another host is alive until its lease expires."""
+    if host != socket.gethostname():
+        return False
+    try:
+        os.kill(int(pid), 0)
+    except ProcessLookupError:
+        return True
+    except (PermissionError, OverflowError, ValueError):
+        return False
+    return False
+
+
+def _held(row: sqlite3.Row | None, now: float) -> bool:
+    return row is not None and row["expires"] > now and not owner_gone(row["host"], row["pid"])
+
+
 def claim(conn: sqlite3.Connection, run_id: int, owner: Owner, lease_s: float) -> bool:
     """Take the lease on ``run_id`` for ``owner``: False if the run is finished or another
-    batch's lease on it is live. A lease that expired closes its attempt as 'lease expired'."""
+    batch's lease on it is live (unexpired, and its owner not known dead). A lease taken
+    over closes its attempt as 'lease expired'."""
     with transaction(conn) as c:
         now = time.time()
         run = c.execute("SELECT status FROM runs WHERE id = ?", (run_id,)).fetchone()
         if run is None or run["status"] in FINISHED:
             return False
         held = c.execute("SELECT * FROM leases WHERE run_id = ?", (run_id,)).fetchone()
-        if held is not None and held["batch"] != owner.batch and held["expires"] > now:
+        if held is not None and held["batch"] != owner.batch and _held(held, now):
             return False
         c.execute(
             "UPDATE attempts SET outcome = 'lease expired' WHERE run_id = ? AND ended IS NULL "
@@ -153,9 +173,10 @@ def release_all(conn: sqlite3.Connection, owner: Owner) -> list[int]:
 
 
 def live(conn: sqlite3.Connection, now: float | None = None) -> list[Lease]:
+    """The leases in force: unexpired, and their owner not known dead."""
     now = time.time() if now is None else now
     rows = conn.execute("SELECT * FROM leases WHERE expires > ? ORDER BY run_id", (now,))
-    return [Lease(**dict(r)) for r in rows]
+    return [Lease(**dict(r)) for r in rows if _held(r, now)]
 
 
 def attempts(conn: sqlite3.Connection, run_id: int | None = None) -> list[Attempt]:
@@ -168,10 +189,9 @@ def attempts(conn: sqlite3.Connection, run_id: int | None = None) -> list[Attemp
 def requeue_unfinished(c: sqlite3.Connection, run_ids: list[int] | None = None) -> int:
     """Runs left 'running' or 'error' by a killed driver or a lost worker go back to
     'pending', except those a live lease says a batch is still working on."""
-    where = (
-        "status IN ('running', 'error') AND id NOT IN (SELECT run_id FROM leases WHERE expires > ?)"
-    )
-    args: list[Any] = [time.time()]
+    held = [lease.run_id for lease in live(c)]
+    where = f"status IN ('running', 'error') AND id NOT IN ({','.join('?' * len(held))})"
+    args: list[Any] = list(held)
     if run_ids is not None:
         where += f" AND id IN ({','.join('?' * len(run_ids))})"
         args += list(run_ids)

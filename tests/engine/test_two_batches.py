@@ -7,7 +7,8 @@ workers. What is left is finished by running the command again until the store h
 unfinished. Then, from the store's record of every claim (``attempts``) and the dataset's own
 provenance:
 
-- no run was started while another batch's lease on it was live;
+- no run was started while another batch's lease on it was live (a lease is live until it
+  expires or, on this host, until its owner's process is gone);
 - none is lost: every run is finished, every validated run is in the dataset;
 - none is exported twice.
 
@@ -36,6 +37,7 @@ TRIALS = int(os.environ.get("DEMOBRIDGE_KILL_TRIALS", "2"))
 LEASE_S = 15.0  # short, so a killed driver's runs come free within the test
 DEADLINE_S = 600.0
 NEW_DEMOS = 3  # new runs per trial, so every trial has work to share and to be killed in
+DEATHS: dict[int, float] = {}  # killed drivers' pids -> when (a lease ends with its owner)
 
 
 def _command(project: Path, demos: int, workers: int) -> list[str]:
@@ -81,6 +83,7 @@ def _trial(project: Path, rng: random.Random, demos: int, kill_worker: bool) -> 
         time.sleep(rng.uniform(4.0, 20.0))
         victim.send_signal(signal.SIGKILL)
         victim.wait(timeout=60)
+        DEATHS[victim.pid] = time.time()  # its leases end here: its process is gone
         survivors = [b if victim is a else a]
     for proc in survivors:
         _, err = proc.communicate(timeout=DEADLINE_S)
@@ -96,6 +99,7 @@ def _check_no_overlap(store: Store) -> None:
         tries.sort(key=lambda t: t.started)
         for before, after in itertools.pairwise(tries):
             free_from = before.ended if before.ended is not None else before.expires
+            free_from = min(free_from, DEATHS.get(before.pid, free_from))
             assert after.started >= free_from, (run_id, before, after)  # no live-lease overlap
         assert store.run(run_id).tries == len(tries)
 

@@ -52,6 +52,22 @@ def test_a_live_lease_keeps_another_batch_out_until_it_expires(store: Store, tmp
     assert row.status == "running" and row.tries == 2
 
 
+def test_a_lease_whose_owner_died_on_this_host_is_taken_at_once(store: Store, tmp_path) -> None:
+    import subprocess
+    import sys
+
+    here, there = _runs(store, tmp_path, 2)
+    gone = subprocess.Popen([sys.executable, "-c", "pass"])
+    gone.wait()  # its pid now names no process
+    dead = Owner("deadbeef0001", Owner.here().host, gone.pid)
+    away = Owner("elsewhere001", "another-host", gone.pid)  # same pid, another machine
+    assert store.claim(here, dead, 600) and store.claim(there, away, 600)
+    assert [lease.run_id for lease in leases.live(store.conn)] == [there]
+    assert store.requeue_unfinished() == 1 and store.run(here).status == "pending"
+    assert store.claim(here, Owner.here(), 30)  # the dead driver's run, without waiting
+    assert not store.claim(there, Owner.here(), 30)  # alive for all we know: wait for expiry
+
+
 def test_finishing_releases_the_lease_and_ends_the_attempt(store: Store, tmp_path) -> None:
     run, other = _runs(store, tmp_path, 2)
     owner = Owner.here()
