@@ -56,13 +56,26 @@ def check_json(text: str, source: str) -> None:
 
 
 def load_json(text: str, source: str, key: str = "") -> Any:
-    """``json.loads`` after ``check_json``, refusing NaN, Infinity and overflow.
+    """``json.loads`` after ``check_json``, refusing NaN, Infinity, overflow and an object
+    that names one key twice (which ``json.loads`` would keep the last of, silently).
 
     Raises ``ResourceLimitError`` for a limit and ``ValueError`` (``json.JSONDecodeError``
     among them) for anything else.
     """
     check_json(text, f"{source}: {key}" if key else source)
-    return json.loads(text, parse_constant=_refuse_constant, parse_float=_finite_float)
+    return json.loads(
+        text, parse_constant=_refuse_constant, parse_float=_finite_float,
+        object_pairs_hook=_unique_keys,
+    )  # fmt: skip
+
+
+def _unique_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in pairs:
+        if key in out:
+            raise ValueError(f"key {key[: limits().max_value_chars]!r} appears twice in one object")
+        out[key] = value
+    return out
 
 
 def read_json_file(path: Path, what: str) -> Any:

@@ -105,6 +105,16 @@ def test_json_value_count_depth_and_strings_are_checked_before_parsing() -> None
             load_json('{"a": 1, "b": 2, "c": 3, "d": 4}', "x")
 
 
+def test_a_prompt_file_naming_an_object_twice_is_refused(tmp_path: Path) -> None:
+    twice = (
+        '{"frame": 0, "objects": {"mug": {"box": [1, 2, 30, 40]}, "mug": {"box": [5, 6, 7, 8]}}}'
+    )
+    path = _write(tmp_path, "prompts.json", twice)
+    with pytest.raises(PromptError, match="key 'mug' appears twice in one object"):
+        load_prompts(path)  # json.loads alone keeps the second box, silently
+    assert load_json('{"a": {"b": 1}, "c": [{"b": 2}]}', "x") == {"a": {"b": 1}, "c": [{"b": 2}]}
+
+
 def test_json_refuses_nan_and_overflowing_numbers() -> None:
     for text in ("[NaN]", "[1e999]", '{"a": -Infinity}'):
         with pytest.raises(ValueError):
