@@ -22,7 +22,6 @@ import os
 import shutil
 import struct
 import threading
-import time
 import zlib
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -34,7 +33,7 @@ import pytest
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 from numpy.typing import NDArray
-from yaml_mutations import fuzz_deadline, fuzz_examples
+from yaml_mutations import DecisionTimes, fuzz_deadline, fuzz_examples
 
 from demobridge_env.errors import DemoBridgeError, ResourceLimitError
 from demobridge_env.limits import limits
@@ -63,24 +62,13 @@ SPOILS = (
 BOMB_SIZES = ((100_000, 100_000), (65_535, 65_535), (30_000, 30_000), (4097, 4097),
               (2**31 - 1, 1), (1, 2**31 - 1), (2**32 - 1, 2**32 - 1), (5000, 4000))  # fmt: skip
 EXTRAS = ("subfolder", "stray", "upper_case")
-SLOWEST: dict[str, float] = {}
+_timed = DecisionTimes("image-folder", DECISION_S)
 
 
 @pytest.fixture(scope="module", autouse=True)
 def _report_slowest() -> Iterator[None]:
     yield
-    for name, seconds in sorted(SLOWEST.items()):
-        print(f"\nslowest image-folder decision, {name}: {seconds:.3f} s")
-
-
-def _timed(target: str, call: Callable[[], Any]) -> Any:
-    start = time.perf_counter()
-    try:
-        return call()
-    finally:
-        took = time.perf_counter() - start
-        SLOWEST[target] = max(SLOWEST.get(target, 0.0), took)
-        assert took < DECISION_S, f"{target}: decided in {took:.1f} s"
+    _timed.report()
 
 
 @functools.cache

@@ -19,15 +19,14 @@ from __future__ import annotations
 import copy
 import json
 import math
-import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import pytest
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
-from yaml_mutations import fuzz_deadline, fuzz_examples, mutated_data
+from yaml_mutations import DecisionTimes, fuzz_deadline, fuzz_examples, mutated_data
 
 from demobridge_env.errors import DemoBridgeError, ResourceLimitError
 from demobridge_env.limits import limits, override_limits
@@ -80,24 +79,13 @@ COORDS = st.one_of(
     st.integers(min_value=-(10**400), max_value=10**400),
     st.floats(allow_nan=True, allow_infinity=True),
 )
-SLOWEST: dict[str, float] = {}
+_timed = DecisionTimes("prompt", DECISION_S)
 
 
 @pytest.fixture(scope="module", autouse=True)
 def _report_slowest() -> Iterator[None]:
     yield
-    for name, seconds in sorted(SLOWEST.items()):
-        print(f"\nslowest prompt decision, {name}: {seconds:.3f} s")
-
-
-def _timed(target: str, call: Callable[[], Any]) -> Any:
-    start = time.perf_counter()
-    try:
-        return call()
-    finally:
-        took = time.perf_counter() - start
-        SLOWEST[target] = max(SLOWEST.get(target, 0.0), took)
-        assert took < DECISION_S, f"{target}: decided in {took:.1f} s"
+    _timed.report()
 
 
 def check_prompt_file(path: Path, target: str = "prompt file") -> str:

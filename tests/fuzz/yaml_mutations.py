@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import copy
 import os
+import time
+from collections.abc import Callable
 from datetime import timedelta
 from typing import Any
 
@@ -30,6 +32,28 @@ YAML_SNIPPETS = (
 def fuzz_examples(default: int) -> int:
     """The number of examples for one fuzz test: ``$DEMOBRIDGE_FUZZ_EXAMPLES`` or ``default``."""
     return int(os.environ.get("DEMOBRIDGE_FUZZ_EXAMPLES", default))
+
+
+class DecisionTimes:
+    """The slowest decision per fuzz target (printed by :meth:`report`), each call checked to
+    decide within ``bound_s``: ``times(target, call)`` returns what ``call()`` returns."""
+
+    def __init__(self, label: str, bound_s: float) -> None:
+        self.label, self.bound_s = label, bound_s
+        self.slowest: dict[str, float] = {}
+
+    def __call__(self, target: str, call: Callable[[], Any]) -> Any:
+        start = time.perf_counter()
+        try:
+            return call()
+        finally:
+            took = time.perf_counter() - start
+            self.slowest[target] = max(self.slowest.get(target, 0.0), took)
+            assert took < self.bound_s, f"{target}: decided in {took:.1f} s"
+
+    def report(self) -> None:
+        for name, seconds in sorted(self.slowest.items()):
+            print(f"\nslowest {self.label} decision, {name}: {seconds:.3f} s")
 
 
 def _nested(depth: int, leaf: Any) -> Any:
