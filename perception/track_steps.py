@@ -12,13 +12,14 @@ from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
 from perception.config import TrackingConfig
-from perception.geometry.fit import resting_pose
+from perception.geometry.fit import resting_pose, standing_pose
 from perception.geometry.icp import Dofs, IcpResult, ObjectModel, icp, score, truncated_cost
 
 MAX_POINTS = 1000
 _REDETECT_YAWS = 12
 AMBIGUITY_MARGIN = 0.15
 DISTINCT_M = 0.01
+NEAR_M = 0.02  # a tracked frame takes the points this far beyond the object's reach
 STILL_M = 0.002  # a standing fit this close to where it stood ...
 STILL_DEG = 1.5  # ... and turned less than this has not moved
 JUMP_M, JUMP_DEG = 0.003, 3.0  # an untouched standing object's fit moving more is refused
@@ -38,9 +39,14 @@ def select_points(
     table_inlier_m: float,
     rng: np.random.Generator,
     others: Sequence[tuple[ObjectModel, NDArray[np.float64]]] = (),
+    below: bool = False,
 ) -> NDArray[np.float64]:
-    """The depth points that may belong to the object near ``centre``."""
-    near = np.linalg.norm(points_world - centre, axis=1) < radius_m
+    """The depth points that may belong to the object near ``centre``; with ``below``, also
+    those under that ball down to the table (a lost object may have been set down)."""
+    offset = points_world - centre
+    near = np.linalg.norm(offset, axis=1) < radius_m
+    if below:
+        near |= (np.linalg.norm(offset[:, :2], axis=1) < radius_m) & (offset[:, 2] < 0.0)
     pts = points_world[near & (points_world[:, 2] > table_inlier_m)]
     if hand_world is not None and len(pts):
         hand = hand_world[np.isfinite(hand_world).all(axis=1)]
@@ -106,26 +112,51 @@ def redetect(
     penalty: Callable[[NDArray], float] | None = None,
 ) -> IcpResult | None:
     """The best of the ``seeds`` (refined with the rotation prior; the pose the hand's motion
-    predicts, say) and yaw hypotheses about ``last``, or None when two hypotheses that pass
+    predicts, say) and yaw hypotheses about ``last`` (and, when ``last`` is not standing on
+    the table, the object standing upright under the points at each yaw: a carried object
+    lost on its way down has been set down since), or None when two hypotheses that pass
     the gate explain the points about as well (within ``AMBIGUITY_MARGIN`` of the cost) but
     put the object's shape in different places (``shape_moved_m`` over ``DISTINCT_M``): the
     yaw of a round body whose handle is hidden, say. A true symmetry (the shape does not move)
     is not ambiguous: its hypotheses are the same shape. ``penalty(T)`` is added to a
     hypothesis's cost (``inf`` rejects it): the free-space violation, say."""
-    centre = np.median(pts, axis=0) - last[:3, :3] @ model.points.mean(axis=0)
+    median = np.median(pts, axis=0)
+    centre = median - last[:3, :3] @ model.points.mean(axis=0)
     hypotheses = [refine(model, pts, seed, config) for seed in seeds]
     hypotheses.append(refine(model, pts, last, config, prior=False))
+    # lost in the air, it may have been set down since: try it standing where the points are
+    set_down = resting_pose(model, last, config.rest_tolerance_m) is None
+    height = float(np.ptp(model.points[:, 2]))
+    low = pts[pts[:, 2] < height + DISTINCT_M]  # standing, it is no higher than itself
+    set_down = set_down and len(low) >= config.min_points
+    below = (last[:3, :3] @ model.points.mean(axis=0) + last[:3, 3])[:2]
+    standing_at = [np.median(low[:, :2], axis=0), below] if set_down else []
+    c, iterations = config.max_correspondence_m, config.icp_iterations
     for yaw in np.linspace(0.0, 2 * np.pi, _REDETECT_YAWS, endpoint=False):
         T0 = last.copy()
         T0[:3, :3] = Rotation.from_euler("z", yaw).as_matrix() @ last[:3, :3]
         T0[:3, 3] = centre
         hypotheses.append(refine(model, pts, T0, config, prior=False))
-    c = config.max_correspondence_m
-    scored = []
+        for xy in standing_at:  # under the points, and right below where it was lost
+            S = standing_pose(model, float(yaw), xy)
+            wide = icp(model, pts, S, 5, 3.0 * c, dofs="resting")
+            hypotheses.append(icp(model, pts, wide.T_world_object, iterations, c, dofs="resting"))
+    # each is gated, as a tracked frame is, on the points around it (the search region holds
+    # the hand's and arm's points too, which no pose of the object explains) and costed on
+    # the points around any that pass: one set for all, so the costs compare
+    centroid = model.points.mean(axis=0)
+    reach = float(np.max(np.linalg.norm(model.points - centroid, axis=1))) + NEAR_M
+    passing, around = [], np.zeros(len(pts), bool)
     for h in hypotheses:
-        if not passes(h, len(pts), config):
-            continue
-        cost = truncated_cost(model, pts, h.T_world_object, c)
+        T = h.T_world_object
+        near = np.linalg.norm(pts - (T[:3, :3] @ centroid + T[:3, 3]), axis=1) < reach
+        h = score(model, pts[near], T, c)
+        if passes(h, int(near.sum()), config):
+            passing.append(h)
+            around |= near
+    scored = []
+    for h in passing:
+        cost = truncated_cost(model, pts[around], h.T_world_object, c)
         cost += penalty(h.T_world_object) if penalty is not None else 0.0
         if np.isfinite(cost):
             scored.append((cost, h))
@@ -179,7 +210,10 @@ def step(
     tracker keeps it where it stood): something else's points pulled it, since nothing moved
     it.
 
-    An untouched object that still stands is done. Otherwise it is also refined freely. When
+    With no hand information at all (``hand_world`` None), an object that still stands is
+    done. Otherwise it is also refined freely: a hand the detector missed in this frame (NaN
+    keypoints) may be lifting it, and a lift that only the standing fit's failure reveals is
+    found centimetres late. When
     the prediction stands on the table (within ``ON_TABLE_M``), the standing fit's cost is
     weighed at ``LIFT_MARGIN``: the free fit wins only when it explains the points clearly
     better (the object is being lifted). A prediction in the air gets no such preference, so
@@ -208,8 +242,8 @@ def step(
             still = _moved_m(rest, fit.T_world_object) < STILL_M
             if still and turn_deg(rest, fit.T_world_object) < STILL_DEG:
                 fit = score(model, pts, rest, c)
-            if not is_touched and turn_deg(pred, fit.T_world_object) < 1:
-                return [(fit, 1.0)]  # still standing where it stood: the cheap path
+            if hand_world is None and turn_deg(pred, fit.T_world_object) < 1:
+                return [(fit, 1.0)]  # no hand to lift it, still where it stood: the cheap path
             on_table = abs(pred[2, 3] + model.z_min_m) < ON_TABLE_M
             out.append((fit, LIFT_MARGIN if on_table else 1.0))
     result = refine(model, pts, pred, config)

@@ -75,6 +75,11 @@ HAND_DOUBT = 1.3  # a standing object follows the touching hand at this share of
 MIN_CHECKED = 40  # the free-space test rejects a pose only on this many checked points
 FUSE_POINTS = 150  # a carried object's fit on n points counts n / (n + this) against the hand's
 BELOW_TABLE_M = 0.005  # a pose sinking deeper into the table is not a pose
+MAX_SPEED_M_S = 2.5  # faster than a hand carries anything: a hand prediction this far is wrong
+
+
+def _moved_m(T_a: NDArray, T_b: NDArray) -> float:
+    return float(np.linalg.norm(T_a[:3, 3] - T_b[:3, 3]))
 
 
 def _blend(T_a: NDArray, T_b: NDArray, s: float) -> NDArray[np.float64]:
@@ -201,6 +206,11 @@ def track_object(
             pred[:3, 3] += state.velocity
             held = touched(model, pred, hand, config.touch_m)
             by_hand = frame.hand_prediction(state) if held else None
+            if (
+                by_hand is not None
+                and _moved_m(by_hand, state.last) > MAX_SPEED_M_S * (state.misses + 1) / fps
+            ):  # a hand frame this far off is a bad detection, not the hand
+                by_hand = None
             standing = resting_pose(model, pred, config.rest_tolerance_m) is not None
             if by_hand is None:
                 predictions = [pred]
@@ -222,6 +232,7 @@ def track_object(
                 table_inlier_m,
                 rng,
                 near,
+                below=redetecting,
             )
             result: IcpResult | None = None
             if len(pts) >= config.min_points:

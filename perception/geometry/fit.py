@@ -44,6 +44,15 @@ def _upright(yaw: float, xy: NDArray[np.float64], z_m: float) -> NDArray[np.floa
     return T
 
 
+def standing_pose(
+    model: ObjectModel, yaw: float, centre_xy: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """The model standing upright on ``z = 0`` at ``yaw``, its centroid above ``centre_xy``."""
+    T = _upright(yaw, np.zeros(2), -model.z_min_m)
+    T[:2, 3] = centre_xy - (T[:3, :3] @ model.points.mean(axis=0))[:2]
+    return T
+
+
 def resting_pose(
     model: ObjectModel, T_world_object: NDArray[np.float64], tolerance_m: float
 ) -> NDArray[np.float64] | None:

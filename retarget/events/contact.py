@@ -11,14 +11,20 @@ frame the last (the object's motion window, as the robot must reproduce it). Per
    them (a set-down while held, a pour, a pause in the carry): the palm-object distance
    (median-filtered over ``STILL_WINDOW_S``) never grows more than ``stay_m`` beyond its value
    at the ends of the pause, nor past ``reach_m``, for ``leave_s`` in a row, and the hand is
-   never unseen for ``unseen_s`` while the object is seen. A release is the opposite: the
-   hand backs off or leaves while the object stays, so a regrasp (release, grasp again) is
-   two holds, and so are holds of different objects.
+   never unseen for ``unseen_s`` while the object is seen, unless the object stays turned
+   over the whole pause, tilted ``held_tilt_deg`` beyond its tilt where the hold began (a
+   pour's pause: nothing but a hand keeps a cup on its side in the air). Only frames where
+   the hand is seen can show it leave. A release is the opposite: the hand backs off or
+   leaves while the object stays, so a regrasp (release, grasp again) is two holds, and so
+   are holds of different objects.
 3. A joined run is a hold if the hand is near (palm-object median distance under ``reach_m``
    over its moving frames) and moves with the object: over those frames the distance stays
    within ``keep_m`` of its median for 90% of them (a rigid grip keeps it; it needs no hand
    orientation, which a single-view tracker gets wrong when the object hides fingers). An
-   object pushed by something else fails this.
+   object pushed by something else fails this. When the hand is unseen over most of the
+   moving frames (the detector lost it behind the object), the object alone decides: it is
+   held if it rises ``lift_m`` above the lowest it ever stands, since nothing else lifts it
+   off its support; an unseen push along the table is not a hold.
 4. Its ends are refined on the raw (valid) object positions by ``onset.motion_onset`` and
    ``onset.motion_end``: a fit of the smooth start and stop of the motion, to a fraction of
    a frame; the grasp frame is the first frame at or after the onset, the release frame the
@@ -67,12 +73,14 @@ class ContactConfig:
     contact_s: float = 7 / 30  # time up to the grasp whose wrist poses give the grasp pose
     touchdown_s: float = 0.3  # a held object still this long ...
     support_m: float = 0.02  # ... this close above its lower resting height is set down
+    held_tilt_deg: float = 45.0  # a pause tilted this much beyond the hold's start stays held
+    lift_m: float = 0.03  # with the hand unseen over most of a motion, a rise this high is a hold
 
     def __post_init__(self) -> None:
         names = [
             "moving_mps", "min_run_s", "min_move_m", "reach_m", "keep_m", "stay_m",
             "leave_s", "unseen_s", "fit_until_m", "lookback_s", "contact_s", "touchdown_s",
-            "support_m",
+            "support_m", "held_tilt_deg", "lift_m",
         ]  # fmt: skip
         problems = [
             f"{name} must be > 0, got {getattr(self, name)}"
@@ -130,15 +138,25 @@ class _Track:
     speed: NDArray[np.float64]  # (T,) steadied
     distance: NDArray[np.float64]  # (T,) palm to object origin, steadied
     hand_gone: NDArray[np.bool_]  # (T,) hand untracked while the object is tracked
+    tilt_deg: NDArray[np.float64]  # (T,) the object's z axis from the vertical
 
 
-def _hand_stays(track: _Track, a: int, b: int, cfg: ContactConfig, fps: float) -> bool:
-    """Whether the hand stays with the object over the pause from frame ``a`` to ``b``."""
-    d = track.distance[a : b + 1]
+def tilt_deg(quaternions: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The angle of each pose's z axis from the world's, from ``(T, 4)`` ``(w, x, y, z)``."""
+    q = quaternions / np.linalg.norm(quaternions, axis=1, keepdims=True)
+    r22 = 1.0 - 2.0 * (q[:, 1] ** 2 + q[:, 2] ** 2)
+    return np.degrees(np.arccos(np.clip(r22, -1.0, 1.0)))
+
+
+def _hand_stays(track: _Track, a: int, b: int, cfg: ContactConfig, fps: float, start: int) -> bool:
+    """Whether the hand stays with the object over the pause from frame ``a`` to ``b`` of a
+    hold that began moving at frame ``start``."""
+    d, gone = track.distance[a : b + 1], track.hand_gone[a : b + 1]
     limit = min(max(d[0], d[-1]) + cfg.stay_m, cfg.reach_m)
-    return longest_run(d > limit) < frames(cfg.leave_s, fps) and longest_run(
-        track.hand_gone[a : b + 1]
-    ) < frames(cfg.unseen_s, fps)
+    if longest_run((d > limit) & ~gone) >= frames(cfg.leave_s, fps):  # seen to leave
+        return False
+    turned = track.tilt_deg[a : b + 1].min() - track.tilt_deg[start] >= cfg.held_tilt_deg
+    return turned or longest_run(gone) < frames(cfg.unseen_s, fps)
 
 
 def _groups(
@@ -154,7 +172,7 @@ def _groups(
     ]
     groups: list[list[tuple[int, int]]] = []
     for run in runs:
-        if groups and _hand_stays(track, groups[-1][-1][1], run[0], cfg, fps):
+        if groups and _hand_stays(track, groups[-1][-1][1], run[0], cfg, fps, groups[-1][0][0]):
             groups[-1].append(run)
         else:
             groups.append([run])
@@ -162,7 +180,11 @@ def _groups(
 
 
 def _is_held(track: _Track, group: list[tuple[int, int]], cfg: ContactConfig) -> bool:
-    d = np.concatenate([track.distance[a : b + 1] for a, b in group])
+    moving = np.concatenate([np.arange(a, b + 1) for a, b in group])
+    if track.hand_gone[moving].mean() > 0.5:  # the hand unseen: judge by the object alone
+        z = track.p_obj[group[0][0] : group[-1][1] + 1, 2]
+        return bool(z.max() - track.p_obj[:, 2].min() >= cfg.lift_m)  # nothing else lifts it
+    d = track.distance[moving]
     grip_m = np.median(d)
     return bool(grip_m <= cfg.reach_m and np.percentile(np.abs(d - grip_m), 90) <= cfg.keep_m)
 
@@ -198,7 +220,8 @@ def find_holds(cleaned: Demo, observed: Demo, config: ContactConfig | None = Non
         p_obj = pose[:, :3]
         raw, valid = observed.object_poses[name][:, :3], observed.object_valid[name]
         distance = median_filter(np.linalg.norm(p_obj - palm, axis=1), size=window, mode="nearest")
-        track = _Track(p_obj, steady_speed(p_obj, t, fps), distance, ~observed.hand_valid & valid)
+        gone = ~observed.hand_valid & valid
+        track = _Track(p_obj, steady_speed(p_obj, t, fps), distance, gone, tilt_deg(pose[:, 3:]))
         runs, groups = _groups(track, fps, cfg)
         for group in groups:
             if not _is_held(track, group, cfg):

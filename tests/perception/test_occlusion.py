@@ -203,3 +203,17 @@ def test_the_scene_table_holds_every_tracked_object_with_a_margin() -> None:
     assert centre[1] + size[1] / 2 == pytest.approx(0.4)  # the far edge is where it was
     assert size[0] == pytest.approx(1.2) and centre[0] == pytest.approx(0.0)
     assert table_extent((1.2, 0.8), np.full((2, 3), np.nan)) == ((1.2, 0.8), (0.0, 0.0))
+
+
+def test_a_hand_frame_that_jumps_faster_than_a_hand_moves_does_not_carry_the_object() -> None:
+    n = 34
+    poses, kp = _carry(n, lift_from=6)
+    hidden = set(range(18, 22))  # hidden mid-carry: only the hand's motion can place it
+    flip = Rotation.from_euler("x", 180.0, degrees=True).as_matrix()
+    bad = kp.copy()  # the detector reads the hand upside down (about its wrist) for 5 frames
+    bad[19:24] = np.einsum("tkj,ij->tki", kp[19:24] - kp[19:24, :1], flip) + kp[19:24, :1]
+    track = _track(_cup(), poses, bad, hidden, TrackingConfig(bridge_s=0.5))
+    err = np.linalg.norm(track.T_world_object[:, :3, 3] - poses[:, :3, 3], axis=1)
+    # carried by those hand frames, it jumps 19 cm and stays 9 cm off, every frame valid
+    assert err[track.valid].max() < 0.03, err.round(3)
+    assert err[26:].max() < 0.01, err.round(3)

@@ -108,3 +108,21 @@ def test_untouched_object_is_tracked_standing_on_the_table_despite_biased_depth(
     hand = np.array([[0.0, 0.3, 0.06]])  # a hand on the mug: it may be lifting it
     held = track_object(model, truth, 0, 5, points_at, lambda i: hand, TrackingConfig(), 0.008)
     assert np.abs(held.T_world_object[1:, 2, 3]).max() > 1e-3
+
+
+def test_an_object_lost_in_the_air_is_found_again_standing_where_it_was_set_down() -> None:
+    mesh = _mug()
+    model = ObjectModel.from_mesh(mesh, 3000)
+    truth = _pose(0.7, (0.0, 0.3, 0.0))
+    last = _pose(0.6, (-0.03, 0.33, 0.16))  # lost 16 cm up, carried and a little tilted
+    last[:3, :3] = Rotation.from_euler("x", 0.5).as_matrix() @ last[:3, :3]
+    rng = np.random.default_rng(3)
+    arm = np.column_stack(  # the hand and forearm above it, which no pose of the mug explains
+        [rng.uniform(-0.09, 0.05, 900), rng.uniform(0.26, 0.34, 900), rng.uniform(0.1, 0.25, 900)]
+    )
+    pts = np.vstack([_seen(mesh, truth), arm])
+    found = redetect(model, pts, last, TrackingConfig())
+    assert found is not None
+    assert np.abs(found.T_world_object[:3, 3] - truth[:3, 3]).max() < 0.004
+    assert abs(np.angle(np.exp(1j * (_yaw(found.T_world_object) - 0.7)))) < np.radians(4.0)
+    assert found.T_world_object[2, 2] > np.cos(np.radians(1.0))  # standing upright

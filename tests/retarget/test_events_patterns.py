@@ -141,3 +141,37 @@ def test_configs_reject_bad_durations_and_name_them() -> None:
         ContactConfig(min_run_s=0.0)
     with pytest.raises(ValueError, match="savgol_s must be > 0, got -1"):
         FilterConfig(savgol_s=-1.0)
+
+
+def _hand_lost(demo, frames: slice):  # type: ignore[no-untyped-def]
+    """``demo`` with the hand untracked over ``frames``, as a detector behind the object."""
+    from dataclasses import replace
+
+    keypoints, valid = demo.hand_keypoints.copy(), demo.hand_valid.copy()
+    keypoints[frames], valid[frames] = np.nan, False
+    return replace(demo, hand_keypoints=keypoints, hand_valid=valid)
+
+
+def test_a_pour_stays_one_hold_when_the_hand_is_unseen_while_it_pauses_tilted() -> None:
+    for seed in range(2):
+        d = pattern_demo("tilt130", seed)
+        (true,) = d.holds
+        lost = _hand_lost(d.demo, slice(true.grasp_frame + 15, true.release_frame - 15))
+        (hold,) = extract_events(lost).holds  # the hand-unseen rule alone splits it in two
+        assert abs(hold.grasp_frame - true.grasp_frame) <= 3
+        assert abs(hold.release_frame - true.release_frame) <= 3
+
+
+def test_lifts_are_holds_when_the_hand_is_unseen_all_the_while_they_move() -> None:
+    for seed in range(2):
+        d = pattern_demo("regrasp", seed)
+        lost = d.demo
+        for true in d.holds:
+            lost = _hand_lost(lost, slice(true.grasp_frame - 10, true.release_frame + 10))
+        holds = extract_events(lost).holds  # without the lift rule, neither is found
+        _, missed, extra = score_holds(holds, d.holds)
+        assert (missed, extra) == (0, 0)
+        seen = extract_events(d.demo).holds  # the object alone times them as well
+        assert [(h.grasp_frame, h.release_frame) for h in holds] == [
+            (h.grasp_frame, h.release_frame) for h in seen
+        ]
