@@ -195,9 +195,12 @@ def step(
     pred: NDArray,
     hand_world: NDArray | None,
     config: TrackingConfig,
+    reference: NDArray | None = None,
 ) -> list[tuple[IcpResult, float]]:
     """The fits of one prediction that pass the gate (fitness, residual, point count, and a
-    turn of at most ``max_rotation_step_deg``), each with the weight its cost is taken at.
+    turn of at most ``max_rotation_step_deg`` from ``reference``, the last pose known, or
+    else from ``pred``: a hand frame's prediction can be turned wrongly itself), each with
+    the weight its cost is taken at.
 
     An object standing within ``rest_tolerance_m`` of the table is refined standing on it,
     touched or not: a hand resting on a mug does not lift it. Untouched, its yaw and
@@ -249,7 +252,8 @@ def step(
     result = refine(model, pts, pred, config)
     if not passes(result, len(pts), config):
         return out
-    if turn_deg(pred, result.T_world_object) > config.max_rotation_step_deg:
+    since = pred if reference is None else reference
+    if turn_deg(since, result.T_world_object) > config.max_rotation_step_deg:
         return out
     out.append((result, 1.0))
     if is_touched or touched(model, result.T_world_object, hand_world, config.touch_m):

@@ -5,7 +5,10 @@ last velocity and, while a hand touches it, the pose the hand's own motion carri
 object's pose in the hand frame, ``perception.hand_motion``, kept from the last good frame).
 The depth points near the prediction are taken, minus the table, the points on other
 objects, the pixels the hand's silhouette covers (``perception.hand_mask``, drawn from its
-2D landmarks) and the points within ``hand_clearance_m`` of a hand keypoint. ICP refines
+2D landmarks) and the points within ``hand_clearance_m`` of a hand keypoint. A carried
+object is refined from both predictions (a detector's hand frame can be centimetres off),
+and a hand prediction that would move it faster than ``MAX_SPEED_M_S`` is a misdetection,
+dropped. ICP refines
 each prediction (``track_steps.step``); a refinement passes the gate on its fitness,
 residual, point count and turn, and then on the free-space test (``perception.visibility``):
 a pose whose camera-facing surface the camera sees through (depth farther than the model)
@@ -145,14 +148,18 @@ def _bridge(frame: _Frame, state: _State, by_hand: NDArray | None) -> NDArray | 
 
 
 def _best(
-    frame: _Frame, pts: NDArray, predictions: list[NDArray], doubt: float = 1.0
+    frame: _Frame,
+    pts: NDArray,
+    predictions: list[NDArray],
+    doubt: float = 1.0,
+    reference: NDArray | None = None,
 ) -> IcpResult | None:
     """The passing fit with the lowest weighted truncated cost plus free-space penalty; the
     fits of every prediction after the first have their cost weighed by ``doubt``."""
     c = frame.config.max_correspondence_m
     best: tuple[float, IcpResult] | None = None
     for k, pred in enumerate(predictions):
-        for result, weight in step(frame.model, pts, pred, frame.hand, frame.config):
+        for result, weight in step(frame.model, pts, pred, frame.hand, frame.config, reference):
             weight *= doubt if k else 1.0
             cost = weight * truncated_cost(frame.model, pts, result.T_world_object, c)
             cost += frame.penalty(result.T_world_object)
@@ -216,8 +223,8 @@ def track_object(
                 predictions = [pred]
             elif standing:
                 predictions = [pred, by_hand]
-            else:  # carried: the hand's motion predicts it; the points refine that
-                predictions = [by_hand]
+            else:  # carried: the hand's motion predicts it, its own motion too (a detector's
+                predictions = [by_hand, pred]  # hand frame can be centimetres off); points refine
             redetecting = state.misses > 0 and state.misses % config.lost_after == 0
             centres = [p[:3, :3] @ model.points.mean(axis=0) + p[:3, 3] for p in predictions]
             spread = float(np.linalg.norm(centres[-1] - centres[0]))
@@ -237,7 +244,8 @@ def track_object(
             result: IcpResult | None = None
             if len(pts) >= config.min_points:
                 # a standing object moves with a hand that touches it only on clear evidence
-                result = _best(frame, pts, predictions, HAND_DOUBT if standing else 1.0)
+                doubt = HAND_DOUBT if standing else 1.0
+                result = _best(frame, pts, predictions, doubt, state.last)
                 if redetecting and result is None:
                     seeds = [by_hand] if by_hand is not None else []
                     result = redetect(model, pts, state.last, config, seeds, frame.penalty)

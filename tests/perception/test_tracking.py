@@ -126,3 +126,19 @@ def test_an_object_lost_in_the_air_is_found_again_standing_where_it_was_set_down
     assert np.abs(found.T_world_object[:3, 3] - truth[:3, 3]).max() < 0.004
     assert abs(np.angle(np.exp(1j * (_yaw(found.T_world_object) - 0.7)))) < np.radians(4.0)
     assert found.T_world_object[2, 2] > np.cos(np.radians(1.0))  # standing upright
+
+
+def test_the_turn_gate_measures_from_the_last_pose_not_from_a_wrongly_turned_prediction() -> None:
+    from perception.track_steps import step
+
+    mesh = _mug()
+    model = ObjectModel.from_mesh(mesh, 3000)
+    truth = _pose(0.5, (0.0, 0.3, 0.12))  # carried in the air
+    pts = _seen(mesh, truth)
+    pred = _pose(0.5 + np.radians(14.0), (0.004, 0.303, 0.118))  # a hand frame turned 14 deg
+    config = TrackingConfig(max_rotation_step_deg=10.0)
+    assert step(model, pts, pred, None, config) == []  # the true fit turns 14 deg from it
+    fits = step(model, pts, pred, None, config, reference=truth)
+    assert fits, "the fit turns nothing from where the object last was"
+    best = fits[0][0].T_world_object
+    assert abs(np.angle(np.exp(1j * (_yaw(best) - 0.5)))) < np.radians(2.0)
