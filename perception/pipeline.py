@@ -179,6 +179,16 @@ def _notes(tracks: dict[str, ObjectTrack], fps: float, bridge_s: float) -> list[
     return notes
 
 
+def _scene_pose(track: ObjectTrack, reference: int, first: NDArray[np.float64]) -> NDArray:
+    """The object's pose for the scene: tracked at the reference frame, or else at the valid
+    frame nearest it (the demo starts there too: a first fit the tracker could not hold is
+    not where the object stands), or else, never tracked, its first fit."""
+    valid = np.flatnonzero(track.valid)
+    if not len(valid):
+        return first
+    return np.asarray(track.T_world_object[valid[np.argmin(np.abs(valid - reference))]])
+
+
 def _object_specs(
     request: PerceiveRequest,
     models: dict[str, stages.Model],
@@ -191,8 +201,7 @@ def _object_specs(
         visual, collision = request.meshes.get(name, (written, None))
         if visual is None:
             raise PromptError(f"{name}: no mesh")
-        ref = request.reference_frame
-        T = tracks[name].T_world_object[ref] if tracks[name].valid[ref] else first[name]
+        T = _scene_pose(tracks[name], request.reference_frame, first[name])
         part = PartSpec(
             kind="mesh",
             mesh=Path(visual).resolve(),

@@ -110,11 +110,13 @@ def redetect(
     config: TrackingConfig,
     seeds: Sequence[NDArray] = (),
     penalty: Callable[[NDArray], float] | None = None,
+    standing: bool = False,
 ) -> IcpResult | None:
     """The best of the ``seeds`` (refined with the rotation prior; the pose the hand's motion
     predicts, say) and yaw hypotheses about ``last`` (and, when ``last`` is not standing on
     the table, the object standing upright under the points at each yaw: a carried object
-    lost on its way down has been set down since), or None when two hypotheses that pass
+    lost on its way down has been set down since; with ``standing``, only the object
+    standing where ``last`` stands, at each yaw), or None when two hypotheses that pass
     the gate explain the points about as well (within ``AMBIGUITY_MARGIN`` of the cost) but
     put the object's shape in different places (``shape_moved_m`` over ``DISTINCT_M``): the
     yaw of a round body whose handle is hidden, say. A true symmetry (the shape does not move)
@@ -122,8 +124,10 @@ def redetect(
     hypothesis's cost (``inf`` rejects it): the free-space violation, say."""
     median = np.median(pts, axis=0)
     centre = median - last[:3, :3] @ model.points.mean(axis=0)
-    hypotheses = [refine(model, pts, seed, config) for seed in seeds]
-    hypotheses.append(refine(model, pts, last, config, prior=False))
+    free = not standing
+    hypotheses = [refine(model, pts, seed, config) for seed in seeds] if free else []
+    if free:
+        hypotheses.append(refine(model, pts, last, config, prior=False))
     # lost in the air, it may have been set down since: try it standing where the points are
     set_down = resting_pose(model, last, config.rest_tolerance_m) is None
     height = float(np.ptp(model.points[:, 2]))
@@ -131,12 +135,15 @@ def redetect(
     set_down = set_down and len(low) >= config.min_points
     below = (last[:3, :3] @ model.points.mean(axis=0) + last[:3, 3])[:2]
     standing_at = [np.median(low[:, :2], axis=0), below] if set_down else []
+    if standing:
+        standing_at = [below]
     c, iterations = config.max_correspondence_m, config.icp_iterations
     for yaw in np.linspace(0.0, 2 * np.pi, _REDETECT_YAWS, endpoint=False):
-        T0 = last.copy()
-        T0[:3, :3] = Rotation.from_euler("z", yaw).as_matrix() @ last[:3, :3]
-        T0[:3, 3] = centre
-        hypotheses.append(refine(model, pts, T0, config, prior=False))
+        if free:
+            T0 = last.copy()
+            T0[:3, :3] = Rotation.from_euler("z", yaw).as_matrix() @ last[:3, :3]
+            T0[:3, 3] = centre
+            hypotheses.append(refine(model, pts, T0, config, prior=False))
         for xy in standing_at:  # under the points, and right below where it was lost
             S = standing_pose(model, float(yaw), xy)
             wide = icp(model, pts, S, 5, 3.0 * c, dofs="resting")

@@ -8,7 +8,8 @@ objects, the pixels the hand's silhouette covers (``perception.hand_mask``, draw
 2D landmarks) and the points within ``hand_clearance_m`` of a hand keypoint. A carried
 object is refined from both predictions (a detector's hand frame can be centimetres off),
 and a hand prediction that would move it faster than ``MAX_SPEED_M_S`` is a misdetection,
-dropped. ICP refines
+dropped. Every ``AUDIT_S`` the yaw of a standing object is re-examined (``_audit_yaw``): a
+first fit made while the hand hid a mug's handle is turned round once the handle shows. ICP refines
 each prediction (``track_steps.step``); a refinement passes the gate on its fitness,
 residual, point count and turn, and then on the free-space test (``perception.visibility``):
 a pose whose camera-facing surface the camera sees through (depth farther than the model)
@@ -78,6 +79,8 @@ HAND_DOUBT = 1.3  # a standing object follows the touching hand at this share of
 MIN_CHECKED = 40  # the free-space test rejects a pose only on this many checked points
 FUSE_POINTS = 150  # a carried object's fit on n points counts n / (n + this) against the hand's
 BELOW_TABLE_M = 0.005  # a pose sinking deeper into the table is not a pose
+AUDIT_S = 0.5  # a standing object's yaw is re-examined this often
+AUDIT_MARGIN = 0.7  # ... and turned only to a yaw explaining the points this much better
 MAX_SPEED_M_S = 2.5  # faster than a hand carries anything: a hand prediction this far is wrong
 
 
@@ -147,6 +150,22 @@ def _bridge(frame: _Frame, state: _State, by_hand: NDArray | None) -> NDArray | 
     return min(scored, key=lambda x: (x[0], x[1]))[2] if scored else None
 
 
+def _audit_yaw(frame: _Frame, pts: NDArray, T: NDArray) -> NDArray[np.float64]:
+    """``T``, or the yaw of the standing object that explains the points clearly better (at
+    most ``AUDIT_MARGIN`` of the cost) and without ambiguity: a first fit made while the hand
+    hid the handle is turned round once the handle shows."""
+    c = frame.config.max_correspondence_m
+    found = redetect(frame.model, pts, T, frame.config, penalty=frame.penalty, standing=True)
+    if found is None:
+        return T
+    new = truncated_cost(frame.model, pts, found.T_world_object, c)
+    if new + frame.penalty(found.T_world_object) < AUDIT_MARGIN * truncated_cost(
+        frame.model, pts, T, c
+    ):
+        return np.asarray(found.T_world_object)
+    return T
+
+
 def _best(
     frame: _Frame,
     pts: NDArray,
@@ -198,6 +217,7 @@ def track_object(
     reach = float(np.max(np.linalg.norm(model.points - model.points.mean(axis=0), axis=1)))
     rng = np.random.default_rng(0)
     max_bridge = round(config.bridge_s * fps)
+    audit_every = max(1, round(AUDIT_S * fps))
     for order in (range(reference_frame, num_frames), range(reference_frame - 1, -1, -1)):
         state = _State(T_world_object0.copy(), np.zeros(3))
         for i in order:
@@ -253,6 +273,8 @@ def track_object(
                 T = result.T_world_object
                 if by_hand is not None and not standing:  # fuse with the hand's prediction
                     T = _blend(by_hand, T, len(pts) / (len(pts) + FUSE_POINTS))
+                elif standing and (i - reference_frame) % audit_every == 0:
+                    T = _audit_yaw(frame, pts, T)
                 state.velocity = T[:3, 3] - state.last[:3, 3]
                 state.last, state.misses, state.bridged = T, 0, 0
                 valid[i] = True

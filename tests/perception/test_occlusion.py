@@ -217,3 +217,18 @@ def test_a_hand_frame_that_jumps_faster_than_a_hand_moves_does_not_carry_the_obj
     # carried by those hand frames, it jumps 19 cm and stays 9 cm off, every frame valid
     assert err[track.valid].max() < 0.03, err.round(3)
     assert err[26:].max() < 0.01, err.round(3)
+
+
+def test_the_scene_places_an_object_lost_at_the_reference_frame_where_it_was_next_tracked() -> None:
+    from perception.pipeline import _scene_pose
+    from perception.tracking import ObjectTrack
+
+    poses = np.stack([_pose((0.01 * i, 0.0, 0.0), 0.0) for i in range(6)])
+    first = _pose((0.3, 0.2, 0.25), 1.0)  # a first fit on the hand, 25 cm up
+    valid = np.array([False, False, True, True, False, True])
+    track = ObjectTrack(poses, valid, np.ones(6), np.zeros(6))
+    assert np.allclose(_scene_pose(track, 0, first), poses[2])  # not the first fit
+    assert np.allclose(_scene_pose(track, 4, first), poses[3])  # the nearest, earlier on a tie
+    assert np.allclose(_scene_pose(track, 5, first), poses[5])
+    lost = ObjectTrack(poses, np.zeros(6, bool), np.ones(6), np.zeros(6))
+    assert np.allclose(_scene_pose(lost, 0, first), first)

@@ -142,3 +142,19 @@ def test_the_turn_gate_measures_from_the_last_pose_not_from_a_wrongly_turned_pre
     assert fits, "the fit turns nothing from where the object last was"
     best = fits[0][0].T_world_object
     assert abs(np.angle(np.exp(1j * (_yaw(best) - 0.5)))) < np.radians(2.0)
+
+
+def test_a_standing_mug_first_fit_with_a_wrong_yaw_is_turned_round_once_its_handle_shows() -> None:
+    mesh = _mug()
+    model = ObjectModel.from_mesh(mesh, 3000)
+    truth = _pose(0.7, (0.0, 0.3, 0.0))
+    first = _pose(0.7 + 2.0, (0.0, 0.3, 0.0))  # fitted while a hand hid the handle
+    n = 40
+
+    def points_at(i: int) -> np.ndarray:
+        return _seen(mesh, truth, handle=i >= 10, seed=i)
+
+    track = track_object(model, first, 0, n, points_at, lambda i: None, TrackingConfig(), 0.008)
+    assert track.valid.all()
+    err = [abs(np.angle(np.exp(1j * (_yaw(T) - 0.7)))) for T in track.T_world_object]
+    assert max(err[25:]) < np.radians(4.0), np.degrees(err).round(1)  # kept wrong: 115 deg
