@@ -47,7 +47,7 @@ geometry:
 tracking:
   icp_iterations: 15
   max_correspondence_m: 0.015
-  min_fitness: 0.5         # inlier fraction of the visible model points
+  min_fitness: 0.5         # share of the depth points taken within max_correspondence_m of the model
   max_residual_m: 0.008    # RMS point-to-plane residual of the inliers (stereo noise ~3 mm at 0.7 m)
   hand_clearance_m: 0.03   # depth points this close to a hand keypoint are dropped
   lost_after: 3            # gated frames in a row before re-detection
