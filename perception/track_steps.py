@@ -94,7 +94,7 @@ def passes(result: IcpResult, n_points: int, config: TrackingConfig) -> bool:
     )
 
 
-def shape_moved_m(model: ObjectModel, T_a: NDArray, T_b: NDArray) -> float:
+def shapemoved_m(model: ObjectModel, T_a: NDArray, T_b: NDArray) -> float:
     """How far the shape moves between two poses: the 95th percentile distance of the model's
     points at ``T_b`` to its surface at ``T_a`` (about 0 for a symmetry; a handle's
     displacement for a mug turned about its axis, which a mean would dilute)."""
@@ -122,36 +122,36 @@ def redetect(
     yaw of a round body whose handle is hidden, say. A true symmetry (the shape does not move)
     is not ambiguous: its hypotheses are the same shape. ``penalty(T)`` is added to a
     hypothesis's cost (``inf`` rejects it): the free-space violation, say."""
-    median = np.median(pts, axis=0)
-    centre = median - last[:3, :3] @ model.points.mean(axis=0)
-    free = not standing
-    hypotheses = [refine(model, pts, seed, config) for seed in seeds] if free else []
-    if free:
-        hypotheses.append(refine(model, pts, last, config, prior=False))
-    # lost in the air, it may have been set down since: try it standing where the points are
-    set_down = resting_pose(model, last, config.rest_tolerance_m) is None
-    height = float(np.ptp(model.points[:, 2]))
-    low = pts[pts[:, 2] < height + DISTINCT_M]  # standing, it is no higher than itself
-    set_down = set_down and len(low) >= config.min_points
-    below = (last[:3, :3] @ model.points.mean(axis=0) + last[:3, 3])[:2]
-    standing_at = [np.median(low[:, :2], axis=0), below] if set_down else []
+    centroid = model.points.mean(axis=0)
+    below = (last[:3, :3] @ centroid + last[:3, 3])[:2]  # right below where it was lost
     if standing:
+        hypotheses: list[IcpResult] = []
         standing_at = [below]
+    else:
+        hypotheses = [refine(model, pts, seed, config) for seed in seeds]
+        hypotheses.append(refine(model, pts, last, config, prior=False))
+        standing_at = []
+        if resting_pose(model, last, config.rest_tolerance_m) is None:
+            # lost in the air, it may have been set down since: try it standing under the
+            # points that are no higher than it is, and right below where it was lost
+            low = pts[pts[:, 2] < float(np.ptp(model.points[:, 2])) + DISTINCT_M]
+            if len(low) >= config.min_points:
+                standing_at = [np.median(low[:, :2], axis=0), below]
+    centre = np.median(pts, axis=0) - last[:3, :3] @ centroid
     c, iterations = config.max_correspondence_m, config.icp_iterations
     for yaw in np.linspace(0.0, 2 * np.pi, _REDETECT_YAWS, endpoint=False):
-        if free:
+        if not standing:
             T0 = last.copy()
             T0[:3, :3] = Rotation.from_euler("z", yaw).as_matrix() @ last[:3, :3]
             T0[:3, 3] = centre
             hypotheses.append(refine(model, pts, T0, config, prior=False))
-        for xy in standing_at:  # under the points, and right below where it was lost
+        for xy in standing_at:
             S = standing_pose(model, float(yaw), xy)
             wide = icp(model, pts, S, 5, 3.0 * c, dofs="resting")
             hypotheses.append(icp(model, pts, wide.T_world_object, iterations, c, dofs="resting"))
     # each is gated, as a tracked frame is, on the points around it (the search region holds
     # the hand's and arm's points too, which no pose of the object explains) and costed on
     # the points around any that pass: one set for all, so the costs compare
-    centroid = model.points.mean(axis=0)
     reach = float(np.max(np.linalg.norm(model.points - centroid, axis=1))) + NEAR_M
     passing, around = [], np.zeros(len(pts), bool)
     for h in hypotheses:
@@ -172,7 +172,7 @@ def redetect(
     best_cost, best = min(scored, key=lambda x: x[0])
     for cost, h in scored:
         close = cost <= best_cost * (1.0 + AMBIGUITY_MARGIN) + 1e-9
-        if close and shape_moved_m(model, best.T_world_object, h.T_world_object) > DISTINCT_M:
+        if close and shapemoved_m(model, best.T_world_object, h.T_world_object) > DISTINCT_M:
             return None
     return best
 
@@ -192,7 +192,7 @@ def _away(hand_world: NDArray | None) -> bool:
     return hand_world is not None and bool(np.isfinite(hand_world).all())
 
 
-def _moved_m(T_a: NDArray, T_b: NDArray) -> float:
+def moved_m(T_a: NDArray, T_b: NDArray) -> float:
     return float(np.linalg.norm(T_a[:3, 3] - T_b[:3, 3]))
 
 
@@ -239,17 +239,17 @@ def step(
         fit = icp(model, pts, rest, iterations, c, dofs=dofs, rotation_prior_m2=lam)
         if _away(hand_world) and not is_touched:  # nothing moves it: it stands, or no fit
             jumped = (
-                _moved_m(rest, fit.T_world_object) > JUMP_M
+                moved_m(rest, fit.T_world_object) > JUMP_M
                 or turn_deg(rest, fit.T_world_object) > JUMP_DEG
             )
             if jumped or not passes(fit, len(pts), config):
                 return []
-            if _moved_m(rest, fit.T_world_object) < STILL_M:
+            if moved_m(rest, fit.T_world_object) < STILL_M:
                 if turn_deg(rest, fit.T_world_object) < STILL_DEG:
                     fit = score(model, pts, rest, c)
             return [(fit, 1.0)]
         if passes(fit, len(pts), config):
-            still = _moved_m(rest, fit.T_world_object) < STILL_M
+            still = moved_m(rest, fit.T_world_object) < STILL_M
             if still and turn_deg(rest, fit.T_world_object) < STILL_DEG:
                 fit = score(model, pts, rest, c)
             if hand_world is None and turn_deg(pred, fit.T_world_object) < 1:

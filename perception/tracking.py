@@ -9,8 +9,8 @@ objects, the pixels the hand's silhouette covers (``perception.hand_mask``, draw
 object is refined from both predictions (a detector's hand frame can be centimetres off),
 and a hand prediction that would move it faster than ``MAX_SPEED_M_S`` is a misdetection,
 dropped. Every ``AUDIT_S`` the yaw of a standing object is re-examined (``_audit_yaw``): a
-first fit made while the hand hid a mug's handle is turned round once the handle shows. ICP refines
-each prediction (``track_steps.step``); a refinement passes the gate on its fitness,
+first fit made while the hand hid a mug's handle is turned round once the handle shows. ICP
+refines each prediction (``track_steps.step``); a refinement passes the gate on its fitness,
 residual, point count and turn, and then on the free-space test (``perception.visibility``):
 a pose whose camera-facing surface the camera sees through (depth farther than the model)
 by more than ``max_violation`` is rejected (when at least ``MIN_CHECKED`` of its points
@@ -42,7 +42,7 @@ from demobridge_env.pose import Pose
 from perception.config import TrackingConfig
 from perception.geometry.fit import resting_pose
 from perception.geometry.icp import IcpResult, ObjectModel, truncated_cost
-from perception.track_steps import Others, redetect, select_points, step, touched
+from perception.track_steps import Others, moved_m, redetect, select_points, step, touched
 from perception.visibility import VIOLATION_SLACK, FrameView, visibility
 
 
@@ -82,10 +82,6 @@ BELOW_TABLE_M = 0.005  # a pose sinking deeper into the table is not a pose
 AUDIT_S = 0.5  # a standing object's yaw is re-examined this often
 AUDIT_MARGIN = 0.7  # ... and turned only to a yaw explaining the points this much better
 MAX_SPEED_M_S = 2.5  # faster than a hand carries anything: a hand prediction this far is wrong
-
-
-def _moved_m(T_a: NDArray, T_b: NDArray) -> float:
-    return float(np.linalg.norm(T_a[:3, 3] - T_b[:3, 3]))
 
 
 def _blend(T_a: NDArray, T_b: NDArray, s: float) -> NDArray[np.float64]:
@@ -235,7 +231,7 @@ def track_object(
             by_hand = frame.hand_prediction(state) if held else None
             if (
                 by_hand is not None
-                and _moved_m(by_hand, state.last) > MAX_SPEED_M_S * (state.misses + 1) / fps
+                and moved_m(by_hand, state.last) > MAX_SPEED_M_S * (state.misses + 1) / fps
             ):  # a hand frame this far off is a bad detection, not the hand
                 by_hand = None
             standing = resting_pose(model, pred, config.rest_tolerance_m) is not None

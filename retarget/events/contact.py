@@ -52,6 +52,7 @@ from scipy.ndimage import median_filter
 from demobridge_env.demo import Demo
 from retarget.events.frames import demo_rate, frames, longest_run, odd_frames
 from retarget.events.onset import motion_end, motion_onset
+from tasks.poses import tilts_rad
 
 PALM_KEYPOINTS = (0, 5, 9, 13, 17)
 STILL_WINDOW_S = 5 / 30  # the running median that steadies speeds and distances
@@ -141,13 +142,6 @@ class _Track:
     tilt_deg: NDArray[np.float64]  # (T,) the object's z axis from the vertical
 
 
-def tilt_deg(quaternions: NDArray[np.float64]) -> NDArray[np.float64]:
-    """The angle of each pose's z axis from the world's, from ``(T, 4)`` ``(w, x, y, z)``."""
-    q = quaternions / np.linalg.norm(quaternions, axis=1, keepdims=True)
-    r22 = 1.0 - 2.0 * (q[:, 1] ** 2 + q[:, 2] ** 2)
-    return np.degrees(np.arccos(np.clip(r22, -1.0, 1.0)))
-
-
 def _hand_stays(track: _Track, a: int, b: int, cfg: ContactConfig, fps: float, start: int) -> bool:
     """Whether the hand stays with the object over the pause from frame ``a`` to ``b`` of a
     hold that began moving at frame ``start``."""
@@ -220,8 +214,8 @@ def find_holds(cleaned: Demo, observed: Demo, config: ContactConfig | None = Non
         p_obj = pose[:, :3]
         raw, valid = observed.object_poses[name][:, :3], observed.object_valid[name]
         distance = median_filter(np.linalg.norm(p_obj - palm, axis=1), size=window, mode="nearest")
-        gone = ~observed.hand_valid & valid
-        track = _Track(p_obj, steady_speed(p_obj, t, fps), distance, gone, tilt_deg(pose[:, 3:]))
+        gone, tilt = ~observed.hand_valid & valid, np.degrees(tilts_rad(pose))
+        track = _Track(p_obj, steady_speed(p_obj, t, fps), distance, gone, tilt)
         runs, groups = _groups(track, fps, cfg)
         for group in groups:
             if not _is_held(track, group, cfg):
