@@ -14,7 +14,7 @@ from demobridge_env.paths import configs_dir
 
 def _check_positive(owner: object, prefix: str) -> None:
     for name, value in vars(owner).items():
-        if isinstance(value, int | float) and not value > 0:
+        if isinstance(value, int | float) and not isinstance(value, bool) and not value > 0:
             raise ValueError(f"{prefix}.{name} must be > 0, got {value}")
 
 
@@ -33,6 +33,9 @@ class MotionConfig:
     straight_speed_mps: float = 0.1  # TCP speed of straight moves
     velocity_scale: float = 0.5  # executed plans keep within these fractions of the limits
     acceleration_scale: float = 0.5
+    # Take a hold with the gripper half a turn about its approach from the hand's way when that
+    # keeps the joints clearly further from their limits (retarget.coordinator.wrist).
+    wrist_turns: bool = True
 
     def __post_init__(self) -> None:
         _check_positive(self, "motion")

@@ -44,6 +44,7 @@ from retarget.coordinator.release import ReleasePhase
 from retarget.coordinator.report import Attempt, RetargetReport
 from retarget.coordinator.steps import Option, PhaseFailed, RepeatedLeg
 from retarget.coordinator.transport import TransportPhase
+from retarget.coordinator.wrist import wrist_turns
 from retarget.events.phases import extract_events
 from retarget.grasps import GraspCandidate, ObjectGeometry, grasp_candidates, object_geometry
 from retarget.planner import MotionPlanner, Plan, PlannerConfig, PlanningFailed, build_world
@@ -141,6 +142,8 @@ class Coordinator(GraspPhase, TransportPhase, ReleasePhase):
             )
         else:
             self._sync_world()
+        if self.config.motion.wrist_turns:
+            targets, report.events["wrist"] = wrist_turns(targets, self._planner.ik, pc.Q_HOME)
         self._exec = Executor(recorder, self.config.motion)
         self._report = report
         self._plans: dict[str, Plan] = {}
