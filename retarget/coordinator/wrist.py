@@ -3,11 +3,11 @@
 A parallel-jaw gripper closed on an object is the same grasp turned half a turn about its
 approach axis (TCP z): the fingers swap sides. The hand that demonstrated the grasp fixes one
 of the two (the thumb-to-index axis signs TCP y), but the human wrist turns further than the
-Panda's last joint (±2.9 rad) and starts from a different posture. Following the hand's sign
-where the other is the natural one drove the arm to its joint limits: on the MugOnPlate
-benchmark, 89% of retargeted episodes touched a limit, and the arm reached one grasp with its
-base joint anywhere from -2.8 to +1.8 rad. A policy learning from such data learns
-contortions (``demobridge bench policy`` reports the spread as ``grasp_joint_spread_rad``).
+Panda's last joint (±2.9 rad) and starts from a different posture. On the synthetic mug
+demos, the hand's sign cost the arm about twice the joint travel of the other (4.5-5.6 rad
+from the start against 2.3-2.7), and the gripper paths of the episodes made that way were
+harder to learn: a policy trained on 100 of them succeeded in 54% of evaluation episodes,
+against 72% for 100 made with the sign chosen here (``docs/training.md``).
 
 ``wrist_turns`` chooses, per hold, the sign the arm reaches with less travel: from the arm's
 start, it solves the grasp pose and then the carried object's path (the grasp held rigidly)
