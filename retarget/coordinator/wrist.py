@@ -28,7 +28,7 @@ from numpy.typing import NDArray
 from demobridge_env.pose import Pose
 from retarget.coordinator.demo_targets import DemoTargets, HoldTargets
 from retarget.coordinator.paths import thin
-from retarget.planner.ik import IGNORE_SCENE, CollisionAwareIk
+from retarget.planner import IGNORE_SCENE, CollisionAwareIk
 
 HALF_TURN = Pose.from_matrix(np.diag([-1.0, -1.0, 1.0, 1.0]))  # about TCP z
 CARRY_POSES = 6  # carried-object poses checked per sign (the grasp pose besides)
