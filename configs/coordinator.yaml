@@ -13,7 +13,7 @@ motion:
   straight_speed_mps: 0.1
   velocity_scale: 0.5     # plans are re-timed knot by knot within these fractions of the
   acceleration_scale: 0.5 # Panda's joint velocity and acceleration limits
-  wrist_turns: true       # take a hold half a turn about the approach when the joints gain margin
+  wrist_turns: true       # take a hold half a turn about the approach if the arm travels less
 checks:
   reach_position_m: 0.012 # TCP vs the grasp pose after the approach
   disturb_m: 0.015        # how far the approach may nudge the grasp object

@@ -33,8 +33,8 @@ class MotionConfig:
     straight_speed_mps: float = 0.1  # TCP speed of straight moves
     velocity_scale: float = 0.5  # executed plans keep within these fractions of the limits
     acceleration_scale: float = 0.5
-    # Take a hold with the gripper half a turn about its approach from the hand's way when that
-    # keeps the joints clearly further from their limits (retarget.coordinator.wrist).
+    # Take a hold with the gripper half a turn about its approach from the hand's way when the
+    # arm reaches it with clearly less joint travel (retarget.coordinator.wrist).
     wrist_turns: bool = True
 
     def __post_init__(self) -> None:
