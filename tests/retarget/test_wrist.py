@@ -86,3 +86,12 @@ def test_half_turned_twice_is_the_hold_again(planner) -> None:
     assert np.allclose(
         back.T_world_tcp_at_contact.as_matrix(), hold.T_world_tcp_at_contact.as_matrix()
     )
+
+
+def test_wrist_turns_can_be_switched_off_in_the_config() -> None:
+    from retarget.coordinator.config import MotionConfig
+
+    assert MotionConfig().wrist_turns
+    assert not MotionConfig(wrist_turns=False).wrist_turns  # a boolean, not a positive number
+    with pytest.raises(ValueError, match="lift_m"):
+        MotionConfig(lift_m=0.0)
