@@ -94,7 +94,7 @@ def passes(result: IcpResult, n_points: int, config: TrackingConfig) -> bool:
     )
 
 
-def shapemoved_m(model: ObjectModel, T_a: NDArray, T_b: NDArray) -> float:
+def shape_moved_m(model: ObjectModel, T_a: NDArray, T_b: NDArray) -> float:
     """How far the shape moves between two poses: the 95th percentile distance of the model's
     points at ``T_b`` to its surface at ``T_a`` (about 0 for a symmetry; a handle's
     displacement for a mug turned about its axis, which a mean would dilute)."""
@@ -172,7 +172,7 @@ def redetect(
     best_cost, best = min(scored, key=lambda x: x[0])
     for cost, h in scored:
         close = cost <= best_cost * (1.0 + AMBIGUITY_MARGIN) + 1e-9
-        if close and shapemoved_m(model, best.T_world_object, h.T_world_object) > DISTINCT_M:
+        if close and shape_moved_m(model, best.T_world_object, h.T_world_object) > DISTINCT_M:
             return None
     return best
 

@@ -27,7 +27,7 @@ from numpy.typing import NDArray
 
 from demobridge_env.pose import Pose
 from retarget.coordinator.demo_targets import DemoTargets, HoldTargets
-from retarget.coordinator.paths import thin
+from retarget.coordinator.paths import compose_path, thin
 from retarget.planner import IGNORE_SCENE, CollisionAwareIk
 
 HALF_TURN = Pose.from_matrix(np.diag([-1.0, -1.0, 1.0, 1.0]))  # about TCP z
@@ -67,11 +67,9 @@ def hold_poses(hold: HoldTargets, turned: bool) -> list[NDArray[np.float64]]:
 
 def half_turned(hold: HoldTargets) -> HoldTargets:
     """The hold with its demonstrated gripper poses turned half a turn about their approach."""
-    reach = np.array([(Pose.from_array(p) @ HALF_TURN).as_array() for p in hold.tcp_reach_path])
+    reach = compose_path(hold.tcp_reach_path, HALF_TURN).reshape(hold.tcp_reach_path.shape)
     return replace(
-        hold,
-        T_world_tcp_at_contact=hold.T_world_tcp_at_contact @ HALF_TURN,
-        tcp_reach_path=reach.reshape(hold.tcp_reach_path.shape),
+        hold, T_world_tcp_at_contact=hold.T_world_tcp_at_contact @ HALF_TURN, tcp_reach_path=reach
     )
 
 
