@@ -13,7 +13,9 @@ frame the last (the object's motion window, as the robot must reproduce it). Per
    at the ends of the pause, nor past ``reach_m``, for ``leave_s`` in a row, and the hand is
    never unseen for ``unseen_s`` while the object is seen, unless the object stays turned
    over the whole pause, tilted ``held_tilt_deg`` beyond its tilt where the hold began (a
-   pour's pause: nothing but a hand keeps a cup on its side in the air). Only frames where
+   pour's pause: nothing but a hand keeps a cup on its side in the air), or stays
+   ``aloft_m`` above the lowest it ever stands (a tracker that misreads the tilt of a cup
+   poured behind the hand still sees it hang in the air). Only frames where
    the hand is seen can show it leave. A release is the opposite: the hand backs off or
    leaves while the object stays, so a regrasp (release, grasp again) is two holds, and so
    are holds of different objects.
@@ -76,12 +78,13 @@ class ContactConfig:
     support_m: float = 0.02  # ... this close above its lower resting height is set down
     held_tilt_deg: float = 45.0  # a pause tilted this much beyond the hold's start stays held
     lift_m: float = 0.03  # with the hand unseen over most of a motion, a rise this high is a hold
+    aloft_m: float = 0.10  # a pause this high above the object's lowest rest stays held
 
     def __post_init__(self) -> None:
         names = [
             "moving_mps", "min_run_s", "min_move_m", "reach_m", "keep_m", "stay_m",
             "leave_s", "unseen_s", "fit_until_m", "lookback_s", "contact_s", "touchdown_s",
-            "support_m", "held_tilt_deg", "lift_m",
+            "support_m", "held_tilt_deg", "lift_m", "aloft_m",
         ]  # fmt: skip
         problems = [
             f"{name} must be > 0, got {getattr(self, name)}"
@@ -150,7 +153,8 @@ def _hand_stays(track: _Track, a: int, b: int, cfg: ContactConfig, fps: float, s
     if longest_run((d > limit) & ~gone) >= frames(cfg.leave_s, fps):  # seen to leave
         return False
     turned = track.tilt_deg[a : b + 1].min() - track.tilt_deg[start] >= cfg.held_tilt_deg
-    return turned or longest_run(gone) < frames(cfg.unseen_s, fps)
+    aloft = track.p_obj[a : b + 1, 2].min() - track.p_obj[:, 2].min() >= cfg.aloft_m
+    return turned or aloft or longest_run(gone) < frames(cfg.unseen_s, fps)
 
 
 def _groups(

@@ -175,3 +175,39 @@ def test_lifts_are_holds_when_the_hand_is_unseen_all_the_while_they_move() -> No
         assert [(h.grasp_frame, h.release_frame) for h in holds] == [
             (h.grasp_frame, h.release_frame) for h in seen
         ]
+
+
+def _upright(demo, frames: slice):  # type: ignore[no-untyped-def]
+    """``demo`` with every object read upright over ``frames``: a tracker that misses the tilt
+    of a cup poured behind the hand."""
+    from dataclasses import replace
+
+    poses = {}
+    for name, pose in demo.object_poses.items():
+        pose = pose.copy()
+        pose[frames, 3:] = [1.0, 0.0, 0.0, 0.0]
+        poses[name] = pose
+    return replace(demo, object_poses=poses)
+
+
+def test_a_pause_in_the_air_stays_held_with_the_hand_unseen_and_the_tilt_misread() -> None:
+    for seed in range(2):
+        d = pattern_demo("tilt130", seed)
+        (true,) = d.holds
+        inside = slice(true.grasp_frame + 15, true.release_frame - 15)
+        blind = _upright(_hand_lost(d.demo, inside), inside)
+        (hold,) = extract_events(blind).holds
+        assert abs(hold.grasp_frame - true.grasp_frame) <= 3
+        assert abs(hold.release_frame - true.release_frame) <= 3
+        grounded = ContactConfig(aloft_m=10.0)  # only the tilt and the hand could bridge it
+        assert len(extract_events(blind, contact_config=grounded).holds) == 2
+
+
+def test_a_set_down_on_the_table_still_ends_a_hold_with_the_hand_unseen() -> None:
+    for seed in range(2):
+        d = pattern_demo("regrasp", seed)
+        first, second = d.holds
+        lost = _hand_lost(d.demo, slice(first.release_frame - 10, second.grasp_frame + 10))
+        holds = extract_events(lost).holds  # the pause is on the table: nothing holds it up
+        _, missed, extra = score_holds(holds, d.holds)
+        assert (missed, extra) == (0, 0)
