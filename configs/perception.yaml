@@ -63,6 +63,7 @@ tracking:
   violation_weight: 1.0    # its weight against the ICP cost when predictions compete
   bridge_s: 1.0            # a held object hidden this long follows the hand; then it is lost
   hand_silhouette: true    # drop the depth pixels the hand's 2D silhouette covers
+  hand_colour: true        # ... and, in frames the detector misses, the pixels of the hand's colour
 hands:
   backend: mediapipe       # or synthetic (reads hand_landmarks_2d.npz)
   options: {}

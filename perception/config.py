@@ -148,6 +148,7 @@ class TrackingConfig:
     violation_weight: float = 1.0  # the free-space violation's weight against the ICP cost
     bridge_s: float = 1.0  # at most this long a held object follows the hand unseen
     hand_silhouette: bool = True  # drop the pixels the hand's 2D silhouette covers
+    hand_colour: bool = True  # ... and, where the detector misses the hand, its skin's colour
 
     def __post_init__(self) -> None:
         _unit("max_violation", self.max_violation)

@@ -3,7 +3,7 @@ silhouette, its rigid motion and the depth map as the camera saw it (``perceptio
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from functools import lru_cache
 from typing import Any
 
@@ -16,6 +16,7 @@ from perception.depth import backproject
 from perception.geometry.icp import ObjectModel
 from perception.hand_mask import hand_silhouette
 from perception.hand_motion import hand_frames
+from perception.skin import SkinModel
 from perception.tracking import ObjectTrack, track_object
 from perception.visibility import FrameView
 
@@ -33,11 +34,15 @@ class FrameSource:
         hands: Mapping[str, Any],
         use_silhouette: bool,
         stride: int = 2,
+        images: Sequence[NDArray[np.uint8]] | None = None,
     ) -> None:
         self.depth, self.K, self.stride = depth, K, stride
         self.T = T_world_cam.as_matrix()
         self.T_cam_world = np.asarray(np.linalg.inv(self.T), np.float64)
         self.hands, self.use_silhouette = hands, use_silhouette
+        self.images = images  # the left colour frames, for the hand's colour
+        self.skin: SkinModel | None = None  # set before the first frame is asked for
+        self.focus: str | None = None  # the object tracked now, whose colours stay its own
         self.hidden = lru_cache(maxsize=4)(self._hidden)
         self.view = lru_cache(maxsize=4)(self._view)
 
@@ -50,15 +55,32 @@ class FrameSource:
             return np.asarray(uvw[:, :2] / uvw[:, 2:])
         return None
 
+    def landmarks(self, i: int) -> NDArray[np.float64] | None:
+        """The hand's 2D landmarks ``(21, 2)`` in the left image at frame ``i``, or None."""
+        return self._landmarks(i)
+
     def _hidden(self, i: int) -> NDArray[np.bool_] | None:
-        uv = self._landmarks(i) if self.use_silhouette else None
-        h, w = self.depth.shape[1:]
-        return hand_silhouette(uv, (h, w)) if uv is not None else None
+        """The hand's pixels: its silhouette from the landmarks, or, where the detector
+        missed it, its colour (``perception.skin``)."""
+        if not self.use_silhouette:
+            return None
+        uv = self._landmarks(i)
+        if uv is not None:
+            return hand_silhouette(uv, self.depth.shape[1:])
+        if self.skin is not None and self.images is not None:
+            return self.skin.mask(self.images[i], self.focus)
+        return None
 
     def _view(self, i: int) -> FrameView:
         return FrameView(
             np.asarray(self.depth[i], np.float32), self.K, self.T_cam_world, self.hidden(i)
         )
+
+    def track(self, name: str) -> None:
+        """Ask for ``name``'s frames from now on: the hand's colour spares that object's."""
+        self.focus = name
+        self.hidden.cache_clear()
+        self.view.cache_clear()
 
     def points(self, i: int) -> NDArray[np.float64]:
         """Frame ``i``'s depth points (world frame, every ``stride``-th pixel) outside the
@@ -122,6 +144,7 @@ def track_all(
 
     for name in visit_order(models, first, hand_world):
         model = models[name]
+        source.track(name)
         tracks[name] = track_object(
             model,
             first[name],

@@ -33,6 +33,7 @@ from perception.outputs import SceneParts, build_demo, table_extent, write_scene
 from perception.overlay import draw_frame, write_video
 from perception.request import PerceiveRequest, Progress, Run
 from perception.sensors import open_sensor, source_name
+from perception.skin import fit_skin_model
 from perception.tracking import ObjectTrack
 
 QA_FORMAT_VERSION = 1
@@ -105,7 +106,10 @@ def perceive(request: PerceiveRequest, progress: Progress = _no_progress) -> dic
             run, geo_key, meshes, masks, depth[ref], K, T_world_cam
         )
     with run.stage("objects"):
-        source = FrameSource(depth, K, T_world_cam, hands, cfg.tracking.hand_silhouette)
+        use_silhouette = cfg.tracking.hand_silhouette
+        source = FrameSource(depth, K, T_world_cam, hands, use_silhouette, images=left)
+        if use_silhouette and cfg.tracking.hand_colour:  # before the first frame is asked for
+            source.skin = fit_skin_model(left, source.landmarks, masks, ref)
         tracks = track_all(
             {n: m[0] for n, m in models.items()}, first, source, hand_world, cfg.tracking,
             2 * cfg.table.inlier_m, ref, recording.fps, progress,
@@ -148,6 +152,7 @@ def perceive(request: PerceiveRequest, progress: Progress = _no_progress) -> dic
             "right": float(np.mean(hands["right_detected"])),
         },
         "hand_valid_rate": float(np.mean(hands["valid"])),
+        "hand_colour_model": source.skin.summary() if source.skin is not None else None,
         "hand_landmark_confidence": [round(float(c), 2) for c in np.mean(hands["confidence"], 0)],
         "objects": {
             n: {
