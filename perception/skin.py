@@ -13,8 +13,10 @@ are the hand's, those well outside it are not. The model is a histogram ratio on
 it is ``MIN_RATIO`` times likelier on the hand than off it, and at least ``MIN_SHARE`` of the
 hand's pixels have it (a colour seen nowhere is nobody's). An object is never taken for the
 hand: while it is tracked, a chroma is skin only if it is also ``MIN_RATIO`` times likelier on
-the hand than on the object's own pixels on the reference frame (its prompted mask). A red
-mug whose colour is the hand's gets little help from the model, and loses little to it.
+the hand than on the object's own pixels on the reference frame (its prompted mask), and an
+object that shows colours holding more than ``MAX_SHARED`` of the hand's pixels is left to
+the landmarks alone: a red mug, whose inside in shadow is the hand's colour, gets no help
+from the model and loses nothing to it.
 ``SkinModel.mask`` cleans the per-pixel answer (an opening removes specks, small pieces are
 dropped) and dilates it over the hand's blurred edge.
 
@@ -39,6 +41,7 @@ MAX_FRAMES = 40
 MIN_SKIN_PIXELS = 2000
 MIN_RATIO = 2.0  # a chroma this much likelier on the hand than off it is skin ...
 MIN_SHARE = 1e-4  # ... and that many of the hand's pixels have (a colour never seen is not)
+MAX_SHARED = 0.05  # an object showing more of the hand's colours than this gets no model
 ERODE_PX = 4  # the silhouette shrunk this much gives pixels surely on the hand
 CLEAR_PX = 15  # ... and grown this much, pixels surely off it
 MIN_AREA_PX = 60  # a skin piece smaller than this is a speck
@@ -119,4 +122,6 @@ def fit_skin_model(
         inner = cv2.erode(mask.astype(np.uint8), _disc(2)).astype(bool)
         count = np.bincount(ref_bins[inner], minlength=BINS * BINS)
         owned[name] = p_on <= MIN_RATIO * (count + 1.0) / (count.sum() + BINS * BINS)
+        if on[is_skin & owned[name]].sum() > MAX_SHARED * on[is_skin].sum():
+            owned[name] = np.ones(BINS * BINS, bool)  # too like the hand to tell apart
     return SkinModel(is_skin, owned, len(picks), int(on.sum()))
