@@ -66,7 +66,8 @@ class FrameSource:
             return None
         uv = self._landmarks(i)
         if uv is not None:
-            return hand_silhouette(uv, self.depth.shape[1:])
+            h, w = self.depth.shape[1:]
+            return hand_silhouette(uv, (h, w))
         if self.skin is not None and self.images is not None:
             return self.skin.mask(self.images[i], self.focus)
         return None

@@ -69,9 +69,14 @@ class SkinModel:
     def mask(self, image_bgr: NDArray[np.uint8], obj: str | None = None) -> NDArray[np.bool_]:
         """The pixels ``(H, W)`` of ``image_bgr`` the hand covers, by colour; with ``obj``,
         none of the colours that object shows."""
-        skin = self.is_skin & ~self.owned[obj] if obj in self.owned else self.is_skin
-        raw = skin[_chroma_bins(image_bgr)].astype(np.uint8)
-        raw = cv2.morphologyEx(raw, cv2.MORPH_OPEN, _disc(1))
+        skin = self.is_skin
+        if obj is not None and obj in self.owned:
+            skin = skin & ~self.owned[obj]
+        raw = np.asarray(
+            cv2.morphologyEx(
+                skin[_chroma_bins(image_bgr)].astype(np.uint8), cv2.MORPH_OPEN, _disc(1)
+            )
+        )
         n, labels, stats, _ = cv2.connectedComponentsWithStats(raw, connectivity=8)
         keep = np.zeros(n, bool)
         keep[1:] = stats[1:, cv2.CC_STAT_AREA] >= MIN_AREA_PX
