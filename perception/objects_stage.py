@@ -46,7 +46,8 @@ class FrameSource:
         self.hidden = lru_cache(maxsize=4)(self._hidden)
         self.view = lru_cache(maxsize=4)(self._view)
 
-    def _landmarks(self, i: int) -> NDArray[np.float64] | None:
+    def landmarks(self, i: int) -> NDArray[np.float64] | None:
+        """The hand's 2D landmarks ``(21, 2)`` in the left image at frame ``i``, or None."""
         if self.hands["left_detected"][i]:
             return np.asarray(self.hands["left_2d"][i], np.float64)
         kp = np.asarray(self.hands["keypoints_cam"][i], np.float64)
@@ -55,16 +56,12 @@ class FrameSource:
             return np.asarray(uvw[:, :2] / uvw[:, 2:])
         return None
 
-    def landmarks(self, i: int) -> NDArray[np.float64] | None:
-        """The hand's 2D landmarks ``(21, 2)`` in the left image at frame ``i``, or None."""
-        return self._landmarks(i)
-
     def _hidden(self, i: int) -> NDArray[np.bool_] | None:
         """The hand's pixels: its silhouette from the landmarks, or, where the detector
         missed it, its colour (``perception.skin``)."""
         if not self.use_silhouette:
             return None
-        uv = self._landmarks(i)
+        uv = self.landmarks(i)
         if uv is not None:
             h, w = self.depth.shape[1:]
             return hand_silhouette(uv, (h, w))

@@ -72,6 +72,8 @@ class SkinModel:
         skin = self.is_skin
         if obj is not None and obj in self.owned:
             skin = skin & ~self.owned[obj]
+        if not skin.any():  # an object too like the hand: nothing to look for
+            return np.zeros(image_bgr.shape[:2], bool)
         raw = np.asarray(
             cv2.morphologyEx(
                 skin[_chroma_bins(image_bgr)].astype(np.uint8), cv2.MORPH_OPEN, _disc(1)
@@ -99,15 +101,13 @@ def fit_skin_model(
 ) -> SkinModel | None:
     """The hand's colour model from the frames of ``images`` (BGR) where ``landmarks(i)``
     gives the hand's 2D landmarks ``(21, 2)``; None with too few hand pixels seen."""
-    found = [i for i in range(len(images)) if landmarks(i) is not None]
+    found = [(i, uv) for i in range(len(images)) if (uv := landmarks(i)) is not None]
     if not found:
         return None
     spaced = np.linspace(0, len(found) - 1, min(MAX_FRAMES, len(found))).astype(int)
     picks = [found[k] for k in spaced]
     on, off = np.zeros(BINS * BINS), np.zeros(BINS * BINS)
-    for i in picks:
-        uv = landmarks(i)
-        assert uv is not None
+    for i, uv in picks:
         image = images[i]
         shape = image.shape[:2]
         palm = hand_silhouette(uv, shape, forearm=False).astype(np.uint8)
